@@ -1,0 +1,1 @@
+"""The baselines: ordinary smcbench submissions (spectral, Markov clustering, modularity)."""

@@ -1,0 +1,1 @@
+"""The standard dataset specs (JSON files), installed as package data of smcbench."""

@@ -1,0 +1,132 @@
+"""Load dataset instances: observations for methods, truth for the evaluator, kept apart.
+
+``load(name_or_path, seed)`` returns a :class:`Dataset`.  ``observations(split)`` and
+``queries()`` read only the observable channels of the logs; ``truth(split)`` and ``answers()``
+read the hidden ones.  The evaluator hands methods the former and never the dataset itself.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from .generate import generate, instance_dir, read_manifest, simulate
+from .logs import LogReader
+from .spec import DatasetSpec, SpecError, resolve
+from .tasks import Observations, Queries, Truth
+
+TableSource = Callable[[str, str], dict[str, np.ndarray] | None]
+
+
+class Dataset:
+    """One dataset instance (a spec and a seed), backed by log files or by memory."""
+
+    def __init__(self, spec: DatasetSpec, seed: int, source: TableSource,
+                 path: Path | None = None, manifest: Mapping[str, Any] | None = None,
+                 test_seed: int | None = None):
+        self.spec = spec
+        self.seed = seed
+        self.path = path
+        self.manifest = dict(manifest or {})
+        self.test_seed = test_seed
+        self.world = spec.make_world()
+        self._source = source
+
+    def __repr__(self) -> str:
+        where = self.path or "memory"
+        return f"Dataset({self.spec.name!r}, seed={self.seed}, at={str(where)!r})"
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def content_sha256(self) -> str:
+        return self.manifest.get("content_sha256", "")
+
+    def _table(self, split: str, topic: str) -> dict[str, np.ndarray]:
+        if split not in ("train", "test"):
+            raise ValueError(f"unknown split {split!r} (expected 'train' or 'test')")
+        table = self._source(split, topic)
+        return table if table is not None else {}
+
+    def observations(self, split: str) -> Observations:
+        obs = self._table(split, "/obs")
+        return Observations(description=self.world.description(), **obs)
+
+    def truth(self, split: str) -> Truth:
+        return Truth(steps=self._table(split, "/truth"),
+                     episodes=self._table(split, "/truth/episodes"),
+                     static=self._table(split, "/truth/static"))
+
+    def queries(self) -> Queries:
+        q = self._table("test", "/queries")
+        alphabet = self._table("test", "/queries/alphabet")
+        desc = self.world.description()
+        n_out = _n_outcomes(alphabet, desc)
+        return Queries(step=q["step"], target=q["target"], n_outcomes=n_out, alphabet=alphabet,
+                       description=desc)
+
+    def answers(self) -> np.ndarray:
+        return self._table("test", "/truth/answers")["outcome"]
+
+
+def _n_outcomes(alphabet: Mapping[str, np.ndarray], desc: Mapping[str, Any]) -> int:
+    if "outcomes" in alphabet:            # known patches + "novel"
+        return int(len(alphabet["outcomes"]) + 1)
+    return int(desc["n_outcomes"])
+
+
+def _file_source(folder: Path) -> TableSource:
+    readers: dict[str, LogReader] = {}
+
+    def source(split: str, topic: str):
+        if split not in readers:
+            readers[split] = LogReader(folder / f"{split}.mcap")
+        r = readers[split]
+        return r.table(topic) if topic in r.topics else None
+    return source
+
+
+def open_folder(folder: str | Path) -> Dataset:
+    """Open a generated instance folder (as written by ``smcbench generate``)."""
+    folder = Path(folder)
+    manifest = read_manifest(folder)
+    raw = manifest["spec"]
+    spec = DatasetSpec(name=raw["name"], version=raw["version"], world=raw["world"],
+                       params=raw["params"], description=raw.get("description", ""),
+                       evaluation=raw.get("evaluation", {}), overrides=raw.get("overrides", {}))
+    return Dataset(spec, int(manifest["seed"]), _file_source(folder), path=folder, manifest=manifest)
+
+
+def load(name_or_path: str | Path, seed: int = 0, overrides: Mapping[str, Any] | None = None,
+         root: Path | None = None, generate_missing: bool = True) -> Dataset:
+    """Load a standard dataset by name (generating it if needed) or an instance folder by path."""
+    p = Path(name_or_path)
+    if p.is_dir():
+        return open_folder(p)
+    spec = resolve(name_or_path, overrides)
+    folder = instance_dir(spec, seed, root)
+    if generate_missing:
+        generate(spec, seed, out=folder)
+    elif not (folder / "manifest.json").exists():
+        raise SpecError(f"dataset {spec.name!r} seed {seed} is not generated at {folder}")
+    return open_folder(folder)
+
+
+def in_memory(spec: DatasetSpec, seed: int, test_seed: int | None = None) -> Dataset:
+    """Simulate an instance without writing anything (used for private-seed test splits)."""
+    tables = simulate(spec, seed, test_seed=test_seed)
+
+    def source(split: str, topic: str):
+        return tables[split].get(topic)
+    from .generate import content_sha256
+    from .logs import table_hash
+    manifest = {"content_sha256": content_sha256({s: table_hash(t) for s, t in tables.items()}),
+                "seed": seed, "spec": spec.to_json()}
+    return Dataset(spec, seed, source, manifest=manifest, test_seed=test_seed)
+
+
+__all__ = ["Dataset", "load", "open_folder", "in_memory"]

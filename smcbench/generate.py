@@ -1,0 +1,219 @@
+"""Generate, write and verify dataset instances: a folder of one MCAP log per split + manifest.
+
+Seeding: ``SeedSequence(seed)`` spawns three streams, for the world's shared setup, the train
+split and the test split (whose child stream draws the queries).  A private evaluation seed
+replaces only the test stream, so a private test split shares the world (objects, backgrounds)
+with the public train split.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+from importlib import metadata as importlib_metadata
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from . import __version__
+from .logs import LogError, LogReader, file_sha256, table_hash, write_log
+from .spec import DatasetSpec
+from .worlds import OBS_COLUMNS
+
+SPLITS = ("train", "test")
+#: topic -> protobuf message name (suffix); ``/obs`` and ``/queries*`` are what methods may see
+TOPICS = {
+    "/obs": "Observations",
+    "/truth": "Truth",
+    "/truth/episodes": "EpisodeTruth",
+    "/truth/static": "StaticTruth",
+    "/queries": "Queries",
+    "/queries/alphabet": "QueryAlphabet",
+    "/truth/answers": "Answers",
+}
+QUERY_COLUMNS = ("step", "target")
+
+
+class GenerationError(RuntimeError):
+    """Generated content that disagrees with the spec's expected hash."""
+
+
+def data_dir() -> Path:
+    """Where dataset instances live: ``$SMCBENCH_DATA`` or ``~/.cache/smcbench``."""
+    return Path(os.environ.get("SMCBENCH_DATA", "~/.cache/smcbench")).expanduser()
+
+
+def instance_dir(spec: DatasetSpec, seed: int, root: Path | None = None) -> Path:
+    return (root or data_dir()) / f"{spec.instance_name}-s{seed}"
+
+
+def simulate(spec: DatasetSpec, seed: int, test_seed: int | None = None,
+             progress: Callable[[str], None] | None = None) -> dict[str, dict[str, dict[str, np.ndarray]]]:
+    """Run the world for both splits; return split -> topic -> columns (all in memory)."""
+    say = progress or (lambda msg: None)
+    world = spec.make_world()
+    world_ss, train_ss, test_ss = np.random.SeedSequence(seed).spawn(3)
+    if test_seed is not None:
+        test_ss = np.random.SeedSequence([test_seed, 0x5EC12E7])  # private stream
+    test_roll_ss, query_ss = test_ss.spawn(2)
+    setup = world.setup(np.random.default_rng(world_ss))
+    say("simulating train split")
+    train = world.rollout(setup, "train", np.random.default_rng(train_ss))
+    say("simulating test split")
+    test = world.rollout(setup, "test", np.random.default_rng(test_roll_ss))
+    say("drawing prediction queries")
+    qs = world.queries(setup, train, test, np.random.default_rng(query_ss))
+    static = world.static_truth()
+    out = {}
+    for split, roll in (("train", train), ("test", test)):
+        tables = {"/obs": {c: roll.obs[c] for c in OBS_COLUMNS}, "/truth": roll.truth}
+        if roll.episode_truth:
+            tables["/truth/episodes"] = roll.episode_truth
+        if static:
+            tables["/truth/static"] = static
+        out[split] = tables
+    out["test"]["/queries"] = {c: qs.inputs[c] for c in QUERY_COLUMNS}
+    alphabet = {k: v for k, v in qs.inputs.items() if k not in QUERY_COLUMNS}
+    if alphabet:
+        out["test"]["/queries/alphabet"] = alphabet
+    out["test"]["/truth/answers"] = qs.answers
+    return out
+
+
+def _versions() -> dict[str, str]:
+    out = {"smcbench": __version__}
+    for pkg in ("mcap", "zstandard", "numpy", "protobuf", "scikit-learn"):
+        try:
+            out[pkg] = importlib_metadata.version(pkg)
+        except importlib_metadata.PackageNotFoundError:
+            out[pkg] = "absent"
+    return out
+
+
+def content_sha256(split_hashes: dict[str, str]) -> str:
+    h = hashlib.sha256()
+    for split in sorted(split_hashes):
+        h.update(f"{split}:{split_hashes[split]}\n".encode())
+    return h.hexdigest()
+
+
+def generate(spec: DatasetSpec, seed: int = 0, out: Path | None = None, force: bool = False,
+             progress: Callable[[str], None] | None = None) -> Path:
+    """Generate one instance into its folder (resuming: a complete, valid instance is kept).
+
+    Logs are written under temporary names and renamed; the manifest is written last, so a
+    folder without a manifest (or with one whose files do not match) is never taken as complete.
+    """
+    say = progress or (lambda msg: None)
+    folder = Path(out) if out is not None else instance_dir(spec, seed)
+    if not force and _complete(folder, spec, seed):
+        say(f"already complete: {folder}")
+        return folder
+    folder.mkdir(parents=True, exist_ok=True)
+    tables = simulate(spec, seed, progress=say)
+    files, splits = {}, {}
+    for split in SPLITS:
+        t = tables[split]
+        chash = table_hash(t)
+        splits[split] = {"steps": int(len(t["/obs"]["t"])),
+                         "episodes": int(np.unique(t["/obs"]["episode"]).size),
+                         "content_sha256": chash}
+        if split == "test":
+            splits[split]["queries"] = int(len(t["/queries"]["step"]))
+    total = content_sha256({s: splits[s]["content_sha256"] for s in SPLITS})
+    expected = spec.content_sha256.get(str(seed))
+    if expected and expected != total:
+        raise GenerationError(f"dataset {spec.name!r} seed {seed}: generated content "
+                              f"{total[:16]}... differs from the spec's {expected[:16]}... "
+                              f"(library versions? see manifest 'versions')")
+    for split in SPLITS:
+        say(f"writing {split}.mcap")
+        meta = {"spec": json.dumps(spec.to_json(), sort_keys=True), "seed": str(seed),
+                "split": split, "n_steps": str(splits[split]["steps"]),
+                "description": json.dumps(spec.make_world().description(), sort_keys=True),
+                "content_sha256": splits[split]["content_sha256"]}
+        names = {topic: f"smcbench.{spec.world}.{TOPICS[topic]}" for topic in tables[split]}
+        path = folder / f"{split}.mcap"
+        digest = write_log(path, tables[split], meta, names)
+        files[f"{split}.mcap"] = {"sha256": digest, "bytes": path.stat().st_size}
+    manifest = {
+        "dataset": spec.name, "version": spec.version, "seed": seed,
+        "instance": folder.name, "spec": spec.to_json(),
+        "versions": _versions(), "files": files, "splits": splits,
+        "content_sha256": total,
+    }
+    _write_json_atomic(folder / "manifest.json", manifest)
+    return folder
+
+
+def _write_json_atomic(path: Path, obj: dict) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
+    with open(tmp, "rb") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def read_manifest(folder: Path) -> dict:
+    path = Path(folder) / "manifest.json"
+    try:
+        manifest = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise VerifyError(f"{path}: no manifest (generation incomplete?)") from None
+    except (OSError, ValueError) as exc:
+        raise VerifyError(f"{path}: unreadable manifest ({exc})") from None
+    for key in ("files", "splits", "spec", "seed", "content_sha256"):
+        if key not in manifest:
+            raise VerifyError(f"{path}: manifest lacks field {key!r}")
+    return manifest
+
+
+def _complete(folder: Path, spec: DatasetSpec, seed: int) -> bool:
+    """A quick check (sizes, spec, seed) that a folder already holds this instance."""
+    try:
+        m = read_manifest(folder)
+    except VerifyError:
+        return False
+    if m["spec"] != spec.to_json() or m["seed"] != seed:
+        return False
+    return all((folder / name).is_file() and (folder / name).stat().st_size == info["bytes"]
+               for name, info in m["files"].items())
+
+
+class VerifyError(ValueError):
+    """A dataset folder whose files do not match its manifest; names the file."""
+
+
+def verify(folder: str | os.PathLike, deep: bool = True) -> dict:
+    """Check every file's SHA-256 against the manifest and, if ``deep``, the decoded content.
+
+    Returns the manifest; raises :class:`VerifyError` naming the first file at fault.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise VerifyError(f"{folder}: not a dataset folder")
+    manifest = read_manifest(folder)
+    for name, info in sorted(manifest["files"].items()):
+        path = folder / name
+        if not path.is_file():
+            raise VerifyError(f"{path}: missing")
+        if file_sha256(path) != info["sha256"]:
+            raise VerifyError(f"{path}: SHA-256 does not match the manifest")
+        if deep:
+            try:
+                reader = LogReader(path)
+                tables = {topic: reader.table(topic) for topic in reader.topics}
+            except LogError as exc:
+                raise VerifyError(str(exc)) from None
+            split = name.removesuffix(".mcap")
+            if table_hash(tables) != manifest["splits"][split]["content_sha256"]:
+                raise VerifyError(f"{path}: decoded content does not match the manifest's hash")
+    return manifest
+
+
+def stderr_progress(prefix: str) -> Callable[[str], None]:
+    def say(msg: str) -> None:
+        print(f"[{prefix}] {msg}", file=sys.stderr, flush=True)
+    return say

@@ -1,0 +1,156 @@
+"""Dataset specs: the standard datasets' files in ``datasets/`` and overrides of their parameters.
+
+A spec names a world, its parameters (overrides of the world's defaults), a version, the seeds
+of the standard instances, evaluation settings and, once known, the expected content hash of
+each standard instance.  ``resolve`` turns a spec plus overrides into a :class:`DatasetSpec`.
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping
+
+from .worlds import WORLDS, World
+
+EVALUATION_DEFAULTS = {"alpha": 0.5, "time_limit_s": 1800, "memory_limit_mb": 8192,
+                       "seeds": [0, 1, 2, 3, 4]}
+
+
+class SpecError(ValueError):
+    """An unknown dataset, a malformed spec file, or a bad override; names what is wrong."""
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    """A resolved dataset: name, version, world, the full parameter set and evaluation settings."""
+
+    name: str
+    version: str
+    world: str
+    params: dict[str, Any]
+    description: str = ""
+    evaluation: dict[str, Any] = field(default_factory=lambda: dict(EVALUATION_DEFAULTS))
+    overrides: dict[str, Any] = field(default_factory=dict)
+    content_sha256: dict[str, str] = field(default_factory=dict)
+
+    def make_world(self) -> World:
+        return WORLDS[self.world].from_params(self.params)
+
+    def to_json(self) -> dict[str, Any]:
+        """The spec as recorded in logs and manifests (expected hashes excluded)."""
+        return {"name": self.name, "version": self.version, "world": self.world,
+                "params": self.params, "evaluation": self.evaluation,
+                "overrides": self.overrides, "description": self.description}
+
+    @property
+    def instance_name(self) -> str:
+        """Folder-safe name of the variant: the name, plus a hash of any overrides."""
+        if not self.overrides:
+            return f"{self.name}-v{self.version}"
+        digest = hashlib.sha256(json.dumps(self.overrides, sort_keys=True).encode()).hexdigest()
+        return f"{self.name}-v{self.version}-{digest[:10]}"
+
+
+def spec_dir() -> Path:
+    """Folder of the standard spec files (``datasets/`` of the repository, installed with us)."""
+    return Path(str(resources.files("smcbench.specs")))
+
+
+def standard_names() -> list[str]:
+    return sorted(p.stem for p in spec_dir().glob("*.json"))
+
+
+def read_spec_file(path: Path) -> dict[str, Any]:
+    try:
+        raw = json.loads(path.read_text())
+    except OSError as exc:
+        raise SpecError(f"{path}: cannot read spec ({exc.strerror})") from None
+    except ValueError as exc:
+        raise SpecError(f"{path}: malformed JSON ({exc})") from None
+    if not isinstance(raw, dict):
+        raise SpecError(f"{path}: a spec must be a JSON object")
+    for key in ("name", "version", "world", "params"):
+        if key not in raw:
+            raise SpecError(f"{path}: spec lacks field {key!r}")
+    if raw["world"] not in WORLDS:
+        raise SpecError(f"{path}: unknown world {raw['world']!r} (known: {', '.join(sorted(WORLDS))})")
+    if not isinstance(raw["params"], dict):
+        raise SpecError(f"{path}: field 'params' must be an object")
+    return raw
+
+
+def parse_overrides(items: list[str] | None) -> dict[str, str]:
+    """``["key=value", ...]`` from the command line into a mapping (values still strings)."""
+    out: dict[str, str] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise SpecError(f"--set {item!r}: expected key=value")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def resolve(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None) -> DatasetSpec:
+    """Load a standard spec by name (or a spec file by path) and apply parameter overrides.
+
+    Every parameter of the world is filled in, so a spec records exactly what was simulated.
+    Unknown keys and values of the wrong type raise :class:`SpecError` naming the key.
+    """
+    path = Path(name_or_path)
+    if path.suffix == ".json" and path.exists():
+        raw = read_spec_file(path)
+    else:
+        candidate = spec_dir() / f"{name_or_path}.json"
+        if not candidate.exists():
+            raise SpecError(f"unknown dataset {str(name_or_path)!r} "
+                            f"(standard: {', '.join(standard_names())})")
+        raw = read_spec_file(candidate)
+    overrides = dict(overrides or {})
+    params = copy.deepcopy(raw["params"])
+    evaluation = dict(EVALUATION_DEFAULTS, **raw.get("evaluation", {}))
+    for key in list(overrides):
+        if key.startswith("evaluation."):
+            sub = key.split(".", 1)[1]
+            if sub not in EVALUATION_DEFAULTS:
+                raise SpecError(f"unknown evaluation setting {sub!r} "
+                                f"(known: {', '.join(EVALUATION_DEFAULTS)})")
+            evaluation[sub] = _coerce_eval(sub, overrides[key])
+        else:
+            params[key] = overrides[key]
+    world_cls = WORLDS[raw["world"]]
+    try:
+        world = world_cls.from_params(params)
+    except (KeyError, TypeError, ValueError) as exc:
+        msg = exc.args[0] if exc.args else str(exc)
+        raise SpecError(f"dataset {raw['name']!r}: {msg}") from None
+    normalised = {k: _normal(v) for k, v in sorted(overrides.items())}
+    return DatasetSpec(name=raw["name"], version=str(raw["version"]), world=raw["world"],
+                       params=world.params(), description=raw.get("description", ""),
+                       evaluation=evaluation,
+                       overrides={k: normalised[k] for k in normalised},
+                       content_sha256=dict(raw.get("content_sha256", {})) if not overrides else {})
+
+
+def _coerce_eval(key: str, value: Any) -> Any:
+    default = EVALUATION_DEFAULTS[key]
+    try:
+        if isinstance(default, list):
+            return [int(v) for v in str(value).split(",")] if isinstance(value, str) else list(value)
+        return type(default)(value)
+    except (TypeError, ValueError):
+        raise SpecError(f"evaluation setting {key!r} expects {type(default).__name__}, "
+                        f"got {value!r}") from None
+
+
+def _normal(value: Any) -> Any:
+    """Overrides as typed JSON values, so that '0.1' and 0.1 name the same variant."""
+    if isinstance(value, str):
+        try:
+            return json.loads(value)
+        except ValueError:
+            return value
+    return value

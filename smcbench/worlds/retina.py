@@ -1,0 +1,222 @@
+"""World 3, "discovering the visual field": a 10x10 camera of 4 receptive fields that saccades.
+
+Scenes are white squares on black (or white noise, the paper's control).  The camera is split
+into four 5x5 receptive fields (numbered row-major: 0 top-left, 1 top-right, 2 bottom-left,
+3 bottom-right) and moves by one of 8 saccades of 5 pixels.  After a saccade some fields see
+what another field saw before: that analytic *visual-field map* is the structure to discover.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar, Mapping
+
+import numpy as np
+
+from .base import QuerySet, Rollout, World
+from .policies import Saccades
+
+#: The 8 saccade directions (dx, dy), image coordinates (y grows downwards): N, NE, E, SE, S, SW, W, NW.
+DIRECTIONS = np.array([(0, -1), (1, -1), (1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1)])
+SACCADE_NAMES = ("N", "NE", "E", "SE", "S", "SW", "W", "NW")
+
+
+@dataclass(frozen=True)
+class Retina(World):
+    """Parameters of the retina world."""
+
+    name: ClassVar[str] = "retina"
+    truth_label: ClassVar[str] = ""
+
+    scene_size: int = 64
+    camera: int = 10
+    field: int = 5
+    saccade: int = 5
+    kind: str = "squares"          # "squares" or "noise"
+    min_squares: int = 5
+    max_squares: int = 15
+    min_side: int = 3
+    max_side: int = 15
+    saccades_per_scene: int = 100
+    train_scenes: int = 300
+    test_scenes: int = 100
+    n_codes: int = 10
+    n_queries: int = 20_000
+
+    def validate(self) -> None:
+        checks = [
+            ("kind", self.kind in ("squares", "noise")),
+            ("camera", self.camera % self.field == 0 and self.camera <= self.scene_size),
+            ("field", self.field >= 1),
+            ("saccade", 1 <= self.saccade and self.camera + 2 * self.saccade <= self.scene_size),
+            ("max_squares", 0 <= self.min_squares <= self.max_squares),
+            ("max_side", 1 <= self.min_side <= self.max_side <= self.scene_size),
+            ("saccades_per_scene", self.saccades_per_scene >= 1),
+            ("train_scenes", self.train_scenes >= 1),
+            ("test_scenes", self.test_scenes >= 1),
+            ("n_codes", self.n_codes >= 2),
+            ("n_queries", self.n_queries >= 1),
+        ]
+        for key, ok in checks:
+            if not ok:
+                raise ValueError(f"parameter {key!r} of world 'retina' is out of range "
+                                 f"({key}={getattr(self, key)!r})")
+
+    # -- geometry ------------------------------------------------------------------------------
+    @property
+    def commands(self) -> np.ndarray:
+        return DIRECTIONS * self.saccade
+
+    @property
+    def n_fields(self) -> int:
+        return (self.camera // self.field) ** 2
+
+    def field_offsets(self) -> np.ndarray:
+        """(x, y) of each field's corner inside the camera, row-major."""
+        n = self.camera // self.field
+        return np.array([(c * self.field, r * self.field) for r in range(n) for c in range(n)])
+
+    def field_pixels(self) -> np.ndarray:
+        """(n_fields, field**2) indices of each field's pixels in the row-major camera image."""
+        off = self.field_offsets()
+        ys = off[:, 1, None, None] + np.arange(self.field)[None, :, None]
+        xs = off[:, 0, None, None] + np.arange(self.field)[None, None, :]
+        return (ys * self.camera + xs).reshape(self.n_fields, -1)
+
+    def visual_field_map(self) -> np.ndarray:
+        """(n_saccades, n_fields): the field whose earlier content field b sees after saccade q.
+
+        -1 where field b looks at pixels no field saw before the saccade.
+        """
+        off = self.field_offsets()
+        source = off[None, :, :] + self.commands[:, None, :]            # (Q, B, 2)
+        match = np.all(source[:, :, None, :] == off[None, None, :, :], axis=3)  # (Q, B, A)
+        return np.where(match.any(axis=2), match.argmax(axis=2), -1).astype(np.int64)
+
+    def static_truth(self) -> dict[str, np.ndarray]:
+        return {"visual_field_map": self.visual_field_map()}
+
+    def split_size(self, split: str) -> int:
+        return self.train_scenes if split == "train" else self.test_scenes
+
+    # -- generation ----------------------------------------------------------------------------
+    def scenes(self, n_scenes: int, rng: np.random.Generator) -> np.ndarray:
+        """(S, size, size) uint8 images: white squares on black, or Bernoulli(0.5) noise."""
+        s = self.scene_size
+        if self.kind == "noise":
+            return (rng.random((n_scenes, s, s)) < 0.5).astype(np.uint8)
+        m = self.max_squares
+        count = rng.integers(self.min_squares, self.max_squares + 1, n_scenes)
+        side = rng.integers(self.min_side, self.max_side + 1, (n_scenes, m))
+        x0 = np.floor(rng.random((n_scenes, m)) * (s - side + 1)).astype(np.int64)
+        y0 = np.floor(rng.random((n_scenes, m)) * (s - side + 1)).astype(np.int64)
+        live = np.arange(m)[None, :] < count[:, None]
+        grid = np.arange(s)
+        in_x = (grid[None, None, :] >= x0[..., None]) & (grid[None, None, :] < (x0 + side)[..., None])
+        in_y = (grid[None, None, :] >= y0[..., None]) & (grid[None, None, :] < (y0 + side)[..., None])
+        white = np.einsum("sky,skx->syx", (in_y & live[..., None]).astype(np.uint8),
+                          in_x.astype(np.uint8)) > 0
+        return white.astype(np.uint8)
+
+    def view(self, images: np.ndarray, scene: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """Camera images (n, camera**2) of scenes ``scene`` seen from corners ``xy`` (n, 2)."""
+        c = np.arange(self.camera)
+        ys = xy[:, 1, None, None] + c[None, :, None]
+        xs = xy[:, 0, None, None] + c[None, None, :]
+        return images[scene[:, None, None], ys, xs].reshape(len(xy), -1)
+
+    def rollout(self, setup: Mapping[str, np.ndarray], split: str,
+                rng: np.random.Generator) -> Rollout:
+        n_scenes = self.split_size(split)
+        images = self.scenes(n_scenes, rng)
+        n = self.saccades_per_scene + 1
+        high = self.scene_size - self.camera
+        pos, cmd = Saccades().trajectory(n_scenes, n, self.commands, np.array([0, 0]),
+                                         np.array([high, high]), rng)
+        xy = pos.reshape(-1, 2)
+        episode = np.repeat(np.arange(n_scenes, dtype=np.int64), n)
+        command = np.where(cmd.reshape(-1, 1) >= 0, self.commands[np.maximum(cmd.reshape(-1), 0)], 0)
+        obs = {
+            "t": np.tile(np.arange(n, dtype=np.int64), n_scenes),
+            "episode": episode,
+            "motor": xy.astype(np.float64),
+            "command": command.astype(np.float64),
+            "sensor": self.view(images, episode, xy),
+        }
+        truth = {"scene": episode.copy(), "saccade": cmd.reshape(-1).astype(np.int64)}
+        episode_truth = {"kind": np.full(n_scenes, 0 if self.kind == "squares" else 1, np.int64),
+                         "image": images.reshape(n_scenes, -1)}
+        return Rollout(obs=obs, truth=truth, episode_truth=episode_truth)
+
+    def codebook(self, train: Rollout, rng: np.random.Generator) -> np.ndarray:
+        """The dataset's fixed K-means codebook of field contents, shared by all fields.
+
+        Fitted on the train split's observations only (every field of every step).
+        """
+        from sklearn.cluster import KMeans
+
+        fields = train.obs["sensor"][:, self.field_pixels()].reshape(-1, self.field ** 2)
+        seed = int(rng.integers(0, 2**31 - 1))
+        km = KMeans(n_clusters=self.n_codes, n_init=4, random_state=seed).fit(fields.astype(np.float64))
+        centres = km.cluster_centers_
+        # canonical order (by mean brightness, then lexicographic) so codes are reproducible
+        order = np.lexsort(tuple(centres.T[::-1]) + (centres.mean(axis=1),))
+        return centres[order]
+
+    def encode(self, codebook: np.ndarray, fields: np.ndarray) -> np.ndarray:
+        """Nearest code (Euclidean) of each field content (..., field**2)."""
+        f = fields.reshape(-1, fields.shape[-1]).astype(np.float64)
+        d = (f ** 2).sum(1)[:, None] - 2 * f @ codebook.T + (codebook ** 2).sum(1)[None, :]
+        return d.argmin(axis=1).reshape(fields.shape[:-1]).astype(np.int64)
+
+    def queries(self, setup: Mapping[str, np.ndarray], train: Rollout, test: Rollout,
+                rng: np.random.Generator) -> QuerySet:
+        """"After saccade q, what code will field b hold?", for saccades the agent did not make."""
+        code_rng, q_rng = rng.spawn(2)
+        codebook = self.codebook(train, code_rng)
+        n_q, n_try = self.n_queries, 16
+        step = q_rng.integers(0, test.n_steps, n_q)
+        target_field = q_rng.integers(0, self.n_fields, n_q)
+        sacc = q_rng.integers(0, len(self.commands), (n_q, n_try))
+        xy = test.obs["motor"][step].astype(np.int64)
+        high = self.scene_size - self.camera
+        dest = xy[:, None, :] + self.commands[sacc]
+        ok = np.all((dest >= 0) & (dest <= high), axis=2)
+        # exclude the saccade actually made next, whose outcome is in the observations
+        nxt = np.minimum(step + 1, test.n_steps - 1)
+        made = np.where(test.obs["episode"][nxt] == test.obs["episode"][step],
+                        test.truth["saccade"][nxt], -1)
+        ok &= sacc != made[:, None]
+        keep = ok.any(axis=1)
+        pick = np.argmax(ok, axis=1)
+        rows = np.nonzero(keep)[0]
+        step, target_field, sacc = step[rows], target_field[rows], sacc[rows, pick[rows]]
+        order = np.lexsort((target_field, sacc, step))
+        step, target_field, sacc = step[order], target_field[order], sacc[order]
+        images = test.episode_truth["image"].reshape(-1, self.scene_size, self.scene_size)
+        after = self.view(images, test.obs["episode"][step], test.obs["motor"][step].astype(np.int64)
+                          + self.commands[sacc])
+        content = after[np.arange(len(step))[:, None], self.field_pixels()[target_field]]
+        inputs = {"step": step.astype(np.int64),
+                  "target": np.column_stack([sacc, target_field]).astype(np.float64),
+                  "codebook": codebook}
+        return QuerySet(inputs=inputs, answers={"outcome": self.encode(codebook, content)})
+
+    def description(self) -> dict[str, Any]:
+        return {
+            "world": self.name,
+            "motor_names": ["x", "y"],
+            "motor_low": [0, 0],
+            "motor_high": [self.scene_size - self.camera] * 2,
+            "sensor_names": [f"p{r}_{c}" for r in range(self.camera) for c in range(self.camera)],
+            "sensor_dtype": "uint8",
+            "commands": self.commands.tolist(),
+            "command_names": list(SACCADE_NAMES),
+            "fields": self.field_pixels().tolist(),
+            "n_outcomes": self.n_codes,
+            "query": "code (row of `codebook`, nearest centre) of field target[1] after saccade "
+                     "target[0]",
+        }
+
+    @property
+    def n_contingencies(self) -> int:
+        return self.n_fields

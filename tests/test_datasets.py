@@ -1,0 +1,157 @@
+"""Dataset specs, generation, verification, loading and the command line around them."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import smcbench
+from smcbench.generate import VerifyError, generate, verify
+from smcbench.spec import SpecError, resolve, standard_names
+
+from conftest import SMALL, run_cli
+
+
+def test_every_standard_spec_resolves_to_a_valid_world():
+    names = standard_names()
+    for required in ["wall", "objects", "retina", "retina-noise"]:
+        assert required in names
+    sweep = sorted(float(n.split("-")[-1]) for n in names if n.startswith("wall-sweep-"))
+    assert sweep == [0.001, 0.01, 0.1, 0.3, 0.45, 0.6, 0.75, 1.0]
+    for n in names:
+        spec = resolve(n)
+        world = spec.make_world()
+        assert spec.version and world.n_contingencies >= 1
+        if n.startswith("wall-sweep-"):
+            assert world.p_env / world.p_motor == pytest.approx(float(n.split("-")[-1]))
+    wall = resolve("wall").make_world()
+    assert (wall.train_steps, wall.test_steps, wall.episode_steps) == (200_000, 100_000, 20_000)
+
+
+def test_overrides_are_typed_and_named():
+    spec = resolve("wall", {"p_env": "0.01"})
+    assert spec.params["p_env"] == 0.01 and spec.instance_name != resolve("wall").instance_name
+    assert resolve("wall", {"p_env": 0.01}).instance_name == spec.instance_name
+    with pytest.raises(SpecError, match="unknown parameter 'colour'"):
+        resolve("wall", {"colour": "red"})
+    with pytest.raises(SpecError, match="'n_walls'.*expects int"):
+        resolve("wall", {"n_walls": "1.5"})
+    with pytest.raises(SpecError, match="unknown dataset 'walls'"):
+        resolve("walls")
+
+
+def test_generation_is_deterministic_and_verified(tmp_path):
+    spec = resolve("wall", SMALL["wall"])
+    a = generate(spec, 3, out=tmp_path / "a")
+    b = generate(spec, 3, out=tmp_path / "b")
+    for name in ("train.mcap", "test.mcap", "manifest.json"):
+        ta, tb = (a / name).read_bytes(), (b / name).read_bytes()
+        if name == "manifest.json":
+            ta, tb = (json.loads(x) for x in (ta, tb))
+            ta.pop("instance"), tb.pop("instance")
+        assert ta == tb, name
+    assert verify(a)["seed"] == 3
+    c = generate(spec, 4, out=tmp_path / "c")
+    assert json.loads((c / "manifest.json").read_text())["content_sha256"] != \
+        json.loads((a / "manifest.json").read_text())["content_sha256"]
+
+
+def test_a_flipped_byte_fails_verify_naming_the_file(small_instances, tmp_path):
+    import shutil
+    folder = tmp_path / "copy"
+    shutil.copytree(small_instances["wall"], folder)
+    data = bytearray((folder / "test.mcap").read_bytes())
+    data[len(data) // 2] ^= 1
+    (folder / "test.mcap").write_bytes(bytes(data))
+    with pytest.raises(VerifyError, match="test.mcap: SHA-256 does not match"):
+        verify(folder)
+    r = run_cli("verify", str(folder))
+    assert r.returncode == 1
+    assert r.stderr.count("\n") == 1 and "test.mcap" in r.stderr and "Traceback" not in r.stderr
+    assert run_cli("verify", str(small_instances["wall"])).returncode == 0
+
+
+def test_generation_resumes_and_ignores_incomplete_folders(tmp_path):
+    spec = resolve("wall", SMALL["wall"])
+    folder = generate(spec, 0, out=tmp_path / "w")
+    before = (folder / "train.mcap").stat().st_mtime_ns
+    generate(spec, 0, out=folder)                        # complete: kept as is
+    assert (folder / "train.mcap").stat().st_mtime_ns == before
+    (folder / "manifest.json").unlink()                  # as if killed before the manifest
+    (folder / ".train.mcap.999.tmp").write_bytes(b"partial")
+    with pytest.raises(VerifyError, match="no manifest"):
+        verify(folder)
+    generate(spec, 0, out=folder)
+    assert verify(folder)["seed"] == 0
+
+
+def test_load_separates_observations_from_truth(small_instances):
+    ds = smcbench.load(small_instances["objects"])
+    obs = ds.observations("train")
+    assert isinstance(obs, smcbench.Observations)
+    assert not obs.sensor.flags.writeable
+    with pytest.raises(ValueError):
+        obs.sensor[0, 0] = 1.0
+    names = set(vars(obs))
+    assert names == {"t", "episode", "motor", "command", "sensor", "description"}
+    truth = ds.truth("train")
+    assert truth.steps["patch"].shape == (len(obs),)
+    assert set(truth.to_pandas().columns) >= {"scene", "background", "patch", "elements_0"}
+    df = obs.to_pandas()
+    assert list(df.columns[:4]) == ["t", "episode", "motor_0", "motor_1"] and len(df) == len(obs)
+    q = ds.queries()
+    assert q.n_outcomes == len(q.alphabet["outcomes"]) + 1
+    assert ds.answers().max() < q.n_outcomes
+
+
+def test_load_by_name_generates_into_the_data_folder(tmp_path, monkeypatch):
+    monkeypatch.setenv("SMCBENCH_DATA", str(tmp_path))
+    ds = smcbench.load("retina-noise", seed=1, overrides=SMALL["retina-noise"])
+    assert ds.path.parent == tmp_path and ds.seed == 1
+    assert ds.truth("test").static["visual_field_map"].shape == (8, 4)
+
+
+def test_cli_reports_bad_input_in_one_line(tmp_path):
+    cases = [
+        (["generate", "nope"], "unknown dataset 'nope'"),
+        (["generate", "wall", "--set", "nope=1"], "unknown parameter 'nope'"),
+        (["generate", "wall", "--set", "p_env=high"], "'p_env' of world 'wall' expects float"),
+        (["generate", "wall", "--set", "p_env"], "expected key=value"),
+        (["info", str(tmp_path / "none.mcap")], "none.mcap: no such file"),
+        (["verify", str(tmp_path)], "no manifest"),
+    ]
+    (tmp_path / "junk.mcap").write_text("junk")
+    cases.append((["info", str(tmp_path / "junk.mcap")], "junk.mcap: not a readable MCAP file"))
+    for args, needle in cases:
+        r = run_cli(*args, env={"SMCBENCH_DATA": str(tmp_path / "data")})
+        assert r.returncode == 1, args
+        assert needle in r.stderr and r.stderr.count("\n") == 1, (args, r.stderr)
+    assert not (tmp_path / "data").exists() or not any((tmp_path / "data").iterdir())
+
+
+def test_cli_generate_info_and_export(tmp_path):
+    out = tmp_path / "w"
+    r = run_cli("generate", "wall", "--out", str(out), "--quiet",
+                *sum((["--set", f"{k}={v}"] for k, v in SMALL["wall"].items()), []))
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == str(out)
+    info = run_cli("info", str(out / "test.mcap"))
+    assert "/truth/answers" in info.stdout and "sensor:float64" in info.stdout
+    r = run_cli("export", "--foxglove", str(out / "train.mcap"), str(tmp_path / "fox.mcap"),
+                "--max-steps", "50")
+    assert r.returncode == 0 and "100 per-step messages" in r.stdout
+    from mcap.reader import make_reader
+    with open(tmp_path / "fox.mcap", "rb") as f:
+        msgs = list(make_reader(f).iter_messages(topics=["/obs"]))
+    first = json.loads(msgs[0][2].data)
+    assert len(msgs) == 50 and set(first) == {"t", "episode", "motor", "command", "sensor"}
+    assert run_cli("datasets").stdout.count("wall-sweep-") == 8
+
+
+def test_observations_batches_cover_all_rows(small_instances):
+    obs = smcbench.load(small_instances["wall"]).observations("test")
+    parts = list(obs.batches(1000))
+    np.testing.assert_array_equal(np.concatenate([p.sensor for p in parts]), obs.sensor)
+    i, j = obs.transitions()
+    assert (obs.episode[i] == obs.episode[j]).all() and len(i) == len(obs) - len(np.unique(obs.episode))
