@@ -16,8 +16,10 @@ class CLIError(Exception):
 def _user_errors() -> tuple[type[BaseException], ...]:
     from .generate import GenerationError, VerifyError
     from .logs import LogError
+    from .methods import MethodError
+    from .records import RecordError
     from .spec import SpecError
-    return (CLIError, SpecError, LogError, VerifyError, GenerationError, FileNotFoundError,
+    return (CLIError, SpecError, MethodError, RecordError, LogError, VerifyError, GenerationError, FileNotFoundError,
             PermissionError, IsADirectoryError)
 
 
@@ -133,4 +135,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # run through the package module, so that its exception classes are the ones caught
+    from smcbench.cli import main as _main
+    sys.exit(_main())

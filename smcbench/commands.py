@@ -1,0 +1,105 @@
+"""Command-line commands of the evaluation side: evaluate (and, later, leaderboard, reproduce).
+
+Parsing and printing only; the work is in :mod:`smcbench.evaluate` and friends.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def _fmt(values: list[float | None], digits: int = 3) -> str:
+    vals = [v for v in values if v is not None]
+    if not vals:
+        return "-"
+    if len(vals) == 1:
+        return f"{vals[0]:.{digits}f}"
+    return f"{np.mean(vals):.{digits}f} ± {np.std(vals):.{digits}f}"
+
+
+def summary_table(records: list[dict]) -> str:
+    """Mean ± std over seeds per (dataset, track, method) of the main metrics."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in records:
+        groups.setdefault((r["dataset"]["name"], r["track"], r["method"]["label"]), []).append(r)
+    head = ("dataset", "track", "method", "seeds", "ARI", "AMI", "NLL nats", "bits gained",
+            "VF acc", "fit s", "errors")
+    rows = [head]
+    for (ds, track, label), recs in sorted(groups.items()):
+        ok = [r for r in recs if r["status"] == "ok"]
+        get = lambda key: [r["metrics"].get(key) for r in ok]  # noqa: E731
+        rows.append((ds, track, label, str(len(recs)), _fmt(get("ari")), _fmt(get("ami")),
+                     _fmt(get("nll_nats")), _fmt(get("bits_gained")),
+                     _fmt(get("visual_field_accuracy")),
+                     _fmt([r["timing"].get("fit_s") for r in ok], 1),
+                     str(len(recs) - len(ok))))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from .evaluate import TRACKS, evaluate, parse_seeds
+    from .methods import MethodSpec, parse_params
+    from .spec import parse_overrides, standard_names
+    from .generate import stderr_progress
+    try:
+        seeds = parse_seeds(args.seeds)
+    except ValueError as exc:
+        from .cli import CLIError
+        raise CLIError(str(exc)) from None
+    tracks = ["known-k"] if args.known_k else ["unknown-k"] if args.unknown_k else list(TRACKS)
+    names = standard_names() if args.dataset == "all" else [args.dataset]
+    overrides = parse_overrides(args.set)
+    limits = {}
+    if args.time_limit is not None:
+        limits["time_limit_s"] = args.time_limit
+    if args.memory_limit is not None:
+        limits["memory_limit_mb"] = args.memory_limit
+    method = MethodSpec(args.method, parse_params(args.param))
+    say = None if args.quiet else stderr_progress("evaluate")
+    records = []
+    for name in names:
+        records += evaluate(method, name, seeds=seeds, tracks=tracks,
+                            results=Path(args.results) if args.results else None,
+                            overrides=overrides, private_seed=args.private_seed, limits=limits,
+                            progress=say)
+    if args.json:
+        for r in records:
+            print(json.dumps(r, sort_keys=True))
+    else:
+        print(summary_table(records))
+        for r in records:
+            if r["status"] != "ok":
+                print(f"error: {r['dataset']['name']} seed {r['seed']} {r['track']}: "
+                      f"{r['error']['message']}", file=sys.stderr)
+    return 0 if all(r["status"] == "ok" for r in records) else 1
+
+
+def register(sub) -> None:
+    s = sub.add_parser("evaluate", help="score a method on datasets (ARI, log-likelihood)",
+                       description="Fit METHOD on the train split, label and predict the test "
+                       "split in an isolated child process, score against the hidden truth and "
+                       "write one JSON record per (dataset, seed, track).")
+    s.add_argument("--method", required=True, metavar="SPEC",
+                   help="module:Class, path/to/file.py:Class, an installed entry point "
+                        "(spectral, markov, modularity), or a reference: @truth, @chance, @marginal")
+    s.add_argument("--dataset", required=True, metavar="NAME", help="standard dataset name or 'all'")
+    s.add_argument("--seeds", default="0", help="instance seeds, e.g. 0-4 or 0,3 (default 0)")
+    g = s.add_mutually_exclusive_group()
+    g.add_argument("--known-k", action="store_true", help="only the known-k track")
+    g.add_argument("--unknown-k", action="store_true", help="only the unknown-k track")
+    s.add_argument("--param", action="append", metavar="KEY=VALUE", help="method hyper-parameter")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="dataset parameter override (a variant, not the standard dataset)")
+    s.add_argument("--results", metavar="DIR", help="write result records here")
+    s.add_argument("--private-seed", action="store_true",
+                   help="simulate the instance in memory from fresh random seeds (verification)")
+    s.add_argument("--time-limit", type=float, metavar="S", help="per-run time limit (seconds)")
+    s.add_argument("--memory-limit", type=int, metavar="MB", help="per-run memory limit (MiB)")
+    s.add_argument("--json", action="store_true", help="print the records as JSON lines")
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(func=cmd_evaluate)

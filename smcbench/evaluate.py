@@ -1,0 +1,377 @@
+"""Score a method on a dataset: fit on train, label and predict on test, validate, score, record.
+
+The method runs in a spawned child (:mod:`smcbench.sandbox`) that receives only observation
+and query arrays; the truth never leaves this process.  What is scored:
+
+* **contingency recovery** — ARI (and AMI) of the method's test labels against the hidden truth.
+  wall: every test step, against the wall position.  objects: the steps whose whole 3x3 patch lies
+  on one object or on the background (label: that object, or background); patches straddling an
+  edge belong to no single contingency and are excluded (their count is recorded).  retina: the
+  contingencies are the saccade-induced shifts, scored as the *visual-field map* accuracy.
+* **prediction** — mean negative log-likelihood (nats per query) of the outcomes of counterfactual
+  queries, answered either by the method's ``predict_log_proba`` or by the predictor its labels
+  imply (:mod:`smcbench.predictor`), and the bits per query gained over the marginal predictor.
+* **retina** — the environment-induced predictability: bias-corrected mutual information (bits)
+  between field a before and field b after a saccade, averaged over the pairs the method's map
+  does not explain as a shift; it must vanish on white noise.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import shlex
+import sys
+from importlib import metadata as importlib_metadata
+from pathlib import Path
+from typing import Any, Callable, Iterable, Sequence
+
+import numpy as np
+from scipy.special import logsumexp
+
+from . import __version__, metrics
+from .dataset import Dataset, in_memory, load
+from .methods import MethodError, MethodSpec, code_hash, code_location, resolve_class
+from .predictor import implied_log_proba, retina_log_proba
+from .records import SCHEMA, seal, write_record
+from .sandbox import run_method
+from .spec import DatasetSpec, resolve
+
+TRACKS = ("known-k", "unknown-k")
+REFERENCES = ("@truth", "@chance", "@marginal")
+#: tolerance on sum(exp(log_proba)) - 1 per query
+NORMALISATION_TOL = 1e-4
+
+
+class OutputError(ValueError):
+    """A method output that breaks the declared format; the message names the rule."""
+
+
+#: the declared output format, checked by :func:`check_outputs` (OGB-style)
+EXPECTED_OUTPUT_FORMAT = {
+    "predict(obs)": "numpy.ndarray of integer dtype, shape (len(obs),): one contingency id per "
+                    "step; ids are shared between calls (train and test)",
+    "predict_log_proba(queries)": "optional; numpy.ndarray of float dtype, shape (len(queries), "
+                                  "queries.n_outcomes), finite, each row's logsumexp = 0",
+    "visual_field_map()": "optional, retina only; numpy.ndarray of integer dtype, shape "
+                          "(n_saccades, n_fields), entries in [-1, n_fields)",
+}
+
+
+def check_labels(labels: Any, n: int, what: str) -> np.ndarray:
+    if not isinstance(labels, np.ndarray):
+        raise OutputError(f"{what} must return a numpy.ndarray, got {type(labels).__name__}")
+    if labels.dtype.kind not in "iu":
+        raise OutputError(f"{what} must return integer labels, got dtype {labels.dtype}")
+    if labels.shape != (n,):
+        raise OutputError(f"{what} must return shape ({n},), got {labels.shape}")
+    return labels.astype(np.int64, copy=False)
+
+
+def check_log_proba(lp: Any, n: int, k: int) -> np.ndarray:
+    what = "predict_log_proba(queries)"
+    if not isinstance(lp, np.ndarray):
+        raise OutputError(f"{what} must return a numpy.ndarray, got {type(lp).__name__}")
+    if lp.dtype.kind != "f":
+        raise OutputError(f"{what} must return floats, got dtype {lp.dtype}")
+    if lp.shape != (n, k):
+        raise OutputError(f"{what} must return shape ({n}, {k}) (queries x outcomes), got {lp.shape}")
+    if not np.isfinite(lp).all():
+        bad = "NaN" if np.isnan(lp).any() else "infinite values"
+        raise OutputError(f"{what} returned {bad}; log-probabilities must be finite")
+    err = np.abs(np.expm1(logsumexp(lp.astype(np.float64), axis=1)))
+    if (err > NORMALISATION_TOL).any():
+        row = int(err.argmax())
+        raise OutputError(f"{what}: row {row} sums to {np.exp(logsumexp(lp[row])):.6g}, "
+                          f"probabilities must sum to 1")
+    return lp.astype(np.float64, copy=False)
+
+
+def check_map(m: Any, shape: tuple[int, int]) -> np.ndarray:
+    what = "visual_field_map()"
+    if not isinstance(m, np.ndarray) or m.dtype.kind not in "iu":
+        raise OutputError(f"{what} must return an integer numpy.ndarray")
+    if m.shape != shape:
+        raise OutputError(f"{what} must return shape {shape}, got {m.shape}")
+    if m.min() < -1 or m.max() >= shape[1]:
+        raise OutputError(f"{what} entries must lie in [-1, {shape[1]})")
+    return m.astype(np.int64)
+
+
+def check_outputs(outputs: dict[str, Any], n_train: int, n_test: int, queries, world) -> dict:
+    """Validate everything a method returned; raise :class:`OutputError` naming the rule."""
+    out = {"labels_train": check_labels(outputs.get("labels_train"), n_train, "predict(train)"),
+           "labels_test": check_labels(outputs.get("labels_test"), n_test, "predict(test)")}
+    if "log_proba" in outputs:
+        out["log_proba"] = check_log_proba(outputs["log_proba"], len(queries), queries.n_outcomes)
+    if "visual_field_map" in outputs:
+        out["visual_field_map"] = check_map(outputs["visual_field_map"],
+                                            (len(world.commands), world.n_fields))
+    return out
+
+
+def _fill(ds: Dataset, cache: dict) -> None:
+    """Read the observable inputs of an instance once per instance."""
+    if "train_obs" not in cache:
+        cache["train_obs"], cache["test_obs"] = ds.observations("train"), ds.observations("test")
+        cache["queries"] = ds.queries()
+
+
+# -- scoring -----------------------------------------------------------------------------------
+def scored_steps(ds: Dataset) -> tuple[np.ndarray | None, np.ndarray | None, int]:
+    """(mask of scored test steps, their truth labels, number excluded) for ARI."""
+    truth = ds.truth("test").steps
+    if ds.world.name == "wall":
+        lab = truth["wall"]
+        return np.ones(len(lab), bool), lab, 0
+    if ds.world.name == "objects":
+        lab = truth["patch"]
+        mask = lab >= 0
+        return mask, lab[mask], int((~mask).sum())
+    return None, None, 0
+
+
+def score(ds: Dataset, outputs: dict[str, Any], alpha: float, cache: dict) -> dict[str, Any]:
+    """All metrics of one run's validated outputs."""
+    world = ds.world
+    _fill(ds, cache)
+    if "answers" not in cache:
+        cache["answers"] = ds.answers()
+        cache["scored"] = scored_steps(ds)
+    train_obs, test_obs, queries, answers = (cache[k] for k in ("train_obs", "test_obs",
+                                                                 "queries", "answers"))
+    mask, truth, excluded = cache["scored"]
+    m: dict[str, Any] = {"n_queries": int(len(queries)),
+                         "n_labels": int(np.unique(outputs["labels_test"]).size)}
+    if mask is not None:
+        lab = outputs["labels_test"][mask]
+        m.update(ari=metrics.ari(truth, lab), ami=metrics.ami(truth, lab),
+                 n_scored=int(mask.sum()), n_excluded=excluded)
+    else:
+        m.update(ari=None, ami=None, n_scored=0, n_excluded=0)
+    # prediction
+    if world.name == "retina":
+        shape = (len(world.commands), world.n_fields)
+        if "marginal_ll" not in cache:
+            cache["marginal_ll"] = metrics.mean_log_likelihood(retina_log_proba(
+                world, train_obs, test_obs, np.full(shape, -1), queries, answers, alpha))
+        vf = outputs.get("visual_field_map")
+        true_map = world.visual_field_map()
+        if vf is not None:
+            m["visual_field_accuracy"] = metrics.map_accuracy(vf, true_map)
+        else:
+            m["visual_field_accuracy"] = None
+        m["env_predictability_bits"] = environment_predictability(
+            world, test_obs, queries.alphabet["codebook"], vf if vf is not None else true_map)
+        if "log_proba" in outputs:
+            lp = outputs["log_proba"][np.arange(len(queries)), answers]
+            m["predictor"] = "method"
+        else:
+            lp = retina_log_proba(world, train_obs, test_obs,
+                                  vf if vf is not None else np.full(shape, -1), queries, answers,
+                                  alpha)
+            m["predictor"] = "implied by the visual-field map"
+    else:
+        if "marginal_ll" not in cache:
+            zeros = np.zeros(len(train_obs), np.int64)
+            cache["marginal_ll"] = metrics.mean_log_likelihood(implied_log_proba(
+                world, train_obs, zeros, np.zeros(len(test_obs), np.int64), queries, answers, alpha))
+        if "log_proba" in outputs:
+            lp = outputs["log_proba"][np.arange(len(queries)), answers]
+            m["predictor"] = "method"
+        else:
+            lp = implied_log_proba(world, train_obs, outputs["labels_train"],
+                                   outputs["labels_test"], queries, answers, alpha)
+            m["predictor"] = "implied by the labels"
+    ll = metrics.mean_log_likelihood(lp)
+    m["nll_nats"] = -ll
+    m["marginal_nll_nats"] = -cache["marginal_ll"]
+    m["bits_gained"] = metrics.bits_gained(ll, cache["marginal_ll"])
+    return m
+
+
+def environment_predictability(world, obs, codebook: np.ndarray, vf_map: np.ndarray) -> float:
+    """Mean bias-corrected MI (bits) of field pairs (a before, b after) not linked by the map."""
+    pix = world.field_pixels()
+    codes = world.encode(codebook, obs.sensor[:, pix].reshape(len(obs), len(pix), -1))
+    i, j = obs.transitions()
+    match = np.all(obs.command[j][:, None, :] == world.commands[None], axis=2)
+    sacc = match.argmax(axis=1)
+    k = len(codebook)
+    values = []
+    for q in range(len(world.commands)):       # 8 x 16 pairs: a small fixed loop
+        sel = sacc == q
+        for a in range(world.n_fields):
+            for b in range(world.n_fields):
+                if vf_map[q, b] == a:
+                    continue
+                values.append(metrics.mutual_information_bits(codes[i[sel], a], codes[j[sel], b], k))
+    return float(np.mean(values)) if values else 0.0
+
+
+# -- runs --------------------------------------------------------------------------------------
+def _versions() -> dict[str, str]:
+    out = {"smcbench": __version__, "python": sys.version.split()[0]}
+    for pkg in ("numpy", "scipy", "scikit-learn", "mcap", "igraph", "networkx", "pandas"):
+        try:
+            out[pkg] = importlib_metadata.version(pkg)
+        except importlib_metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def _dataset_block(ds: Dataset) -> dict[str, Any]:
+    return {"name": ds.spec.name, "version": ds.spec.version, "instance": ds.spec.instance_name,
+            "seed": ds.seed, "content_sha256": ds.content_sha256,
+            "overrides": ds.spec.overrides, "private_seed": ds.test_seed}
+
+
+def _base_record(method_block: dict, ds: Dataset, track: str, seed: int, command: str) -> dict:
+    return {"schema": SCHEMA, "method": method_block, "dataset": _dataset_block(ds),
+            "track": track, "seed": seed,
+            "n_contingencies": ds.world.n_contingencies if track == "known-k" else None,
+            "versions": _versions(), "command": command,
+            "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d")}
+
+
+def reference_outputs(name: str, ds: Dataset, seed: int) -> dict[str, Any]:
+    """Outputs of the evaluator's own reference rows: the truth, chance, the marginal."""
+    world = ds.world
+    n_train, n_test = len(ds.observations("train").t), len(ds.observations("test").t)
+    shape = (len(getattr(world, "commands", [])), getattr(world, "n_fields", 0))
+    label = world.truth_label
+    if name == "@truth":
+        out = {"labels_train": ds.truth("train").steps[label] if label else np.zeros(n_train, np.int64),
+               "labels_test": ds.truth("test").steps[label] if label else np.zeros(n_test, np.int64)}
+        if world.name == "retina":
+            out["visual_field_map"] = world.visual_field_map()
+    elif name == "@chance":
+        rng = np.random.default_rng([seed, 0xC4A2CE])
+        k = world.n_contingencies
+        out = {"labels_train": rng.integers(0, k, n_train), "labels_test": rng.integers(0, k, n_test)}
+        if world.name == "retina":
+            out["visual_field_map"] = rng.integers(-1, world.n_fields, shape)
+    elif name == "@marginal":
+        out = {"labels_train": np.zeros(n_train, np.int64), "labels_test": np.zeros(n_test, np.int64)}
+        if world.name == "retina":
+            out["visual_field_map"] = np.full(shape, -1, np.int64)
+    else:
+        raise MethodError(f"unknown reference {name!r} (known: {', '.join(REFERENCES)})")
+    out["labels_train"] = np.asarray(out["labels_train"], np.int64)
+    out["labels_test"] = np.asarray(out["labels_test"], np.int64)
+    return out
+
+
+def run_one(method: MethodSpec, ds: Dataset, track: str, seed: int, command: str = "",
+            limits: dict | None = None, cache: dict | None = None) -> dict[str, Any]:
+    """Evaluate one (method, instance, track, seed); return the sealed record (never raises
+    for method faults: they become error records)."""
+    cache = {} if cache is None else cache
+    ev = dict(ds.spec.evaluation, **(limits or {}))
+    k = ds.world.n_contingencies if track == "known-k" else None
+    if method.name in REFERENCES:
+        block = {"name": method.name, "label": method.name, "params": {}, "reference": True,
+                 "code_sha256": "", "code": "smcbench/evaluate.py"}
+        rec = _base_record(block, ds, track, seed, command)
+        outputs = reference_outputs(method.name, ds, seed)
+        rec.update(status="ok", error=None, metrics=score(ds, outputs, ev["alpha"], cache),
+                   timing={"fit_s": 0.0, "predict_s": 0.0, "peak_memory_mb": None})
+        return seal(rec)
+    cls = resolve_class(method.name)
+    block = {"name": method.name, "label": method.label, "params": method.params,
+             "reference": False, "code_sha256": code_hash(cls), "code": code_location(cls)}
+    rec = _base_record(block, ds, track, seed, command)
+    _fill(ds, cache)
+    inputs = {"train": cache["train_obs"], "test": cache["test_obs"], "queries": cache["queries"],
+              "world": ds.world.name}
+    outcome = run_method(method.name, method.params, seed, k, inputs,
+                         float(ev["time_limit_s"]), int(ev["memory_limit_mb"]))
+    timing = {"fit_s": outcome.timings.get("fit_s"), "predict_s": outcome.timings.get("predict_s"),
+              "fit_cpu_s": outcome.timings.get("fit_cpu_s"),
+              "peak_memory_mb": None if np.isnan(outcome.peak_memory_mb) else outcome.peak_memory_mb}
+    if outcome.ok:
+        try:
+            checked = check_outputs(outcome.outputs, len(cache["train_obs"]), len(cache["test_obs"]),
+                                    cache["queries"], ds.world)
+        except OutputError as exc:
+            outcome.ok, outcome.stage, outcome.error = False, "validate", str(exc)
+    if not outcome.ok:
+        rec.update(status="error", metrics={}, timing=timing,
+                   error={"stage": outcome.stage, "message": f"method {method.name!r}: "
+                          f"{outcome.error}", "log_tail": outcome.log_tail[-500:]})
+        return seal(rec)
+    rec.update(status="ok", error=None, timing=timing,
+               metrics=score(ds, checked, ev["alpha"], cache))
+    return seal(rec)
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-4"`` -> [0, 1, 2, 3, 4]; ``"0,2,5"`` -> [0, 2, 5]."""
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            if "-" in part.strip()[1:]:
+                lo, hi = part.split("-", 1)
+                out.extend(range(int(lo), int(hi) + 1))
+            else:
+                out.append(int(part))
+    except ValueError:
+        raise ValueError(f"--seeds {text!r}: expected N, N-M or a comma list") from None
+    if not out or min(out) < 0:
+        raise ValueError(f"--seeds {text!r}: seeds must be non-negative")
+    return sorted(set(out))
+
+
+def evaluate(method: str | MethodSpec, dataset: str | DatasetSpec, seeds: Iterable[int] = (0,),
+             tracks: Sequence[str] = TRACKS, results: Path | None = None,
+             overrides: dict | None = None, private_seed: bool = False, limits: dict | None = None,
+             command: str | None = None,
+             progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+    """Evaluate a method on every seed and track of one dataset; write and return the records.
+
+    ``private_seed=True`` simulates the whole instance in memory from fresh random seeds and never
+    writes it to disk; the seeds are recorded once the predictions are in.
+    """
+    say = progress or (lambda msg: None)
+    mspec = method if isinstance(method, MethodSpec) else MethodSpec(method)
+    if mspec.name not in REFERENCES:
+        resolve_class(mspec.name)  # fail early, in this process, on a bad name
+    spec = dataset if isinstance(dataset, DatasetSpec) else resolve(dataset, overrides)
+    for t in tracks:
+        if t not in TRACKS:
+            raise ValueError(f"unknown track {t!r} (known: {', '.join(TRACKS)})")
+    command = command if command is not None else shlex.join(["smcbench", *sys.argv[1:]])
+    out = []
+    for seed in seeds:
+        if private_seed:
+            import secrets
+            instance_seed, test_seed = secrets.randbits(63), secrets.randbits(63)
+            ds = in_memory(spec, instance_seed, test_seed=test_seed)
+        else:
+            ds = load_spec(spec, seed)
+        cache: dict = {}
+        for track in tracks:
+            say(f"{spec.name} seed {seed} {track}: {mspec.label}")
+            rec = run_one(mspec, ds, track, seed, command, limits, cache)
+            if private_seed:
+                rec = dict(rec)
+                rec["dataset"] = dict(rec["dataset"], private_seed=ds.test_seed,
+                                      private_instance_seed=ds.seed)
+                rec = seal(rec)
+            if results is not None:
+                write_record(Path(results), rec)
+            if rec["status"] != "ok":
+                say(f"  error: {rec['error']['message']}")
+            out.append(rec)
+    return out
+
+
+def load_spec(spec: DatasetSpec, seed: int) -> Dataset:
+    """Load (generating if needed) the public instance of a resolved spec."""
+    from .dataset import open_folder
+    from .generate import generate, instance_dir
+    folder = instance_dir(spec, seed)
+    generate(spec, seed, out=folder)
+    return open_folder(folder)
+
+
+__all__ = ["evaluate", "run_one", "score", "check_outputs", "EXPECTED_OUTPUT_FORMAT", "TRACKS",
+           "REFERENCES", "OutputError", "parse_seeds", "load", "resolve_class"]

@@ -1,0 +1,124 @@
+"""Find a submitted method from its name and check that it follows the protocol.
+
+A method is named as ``package.module:Class``, ``path/to/file.py:Class``, or an entry point
+name in the group ``smcbench.methods``.  Hyper-parameters come as ``key=value`` strings whose
+values are parsed as JSON where they can be (``k=15``, ``inflation=1.4``, ``solver="eigsh"``).
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib
+import importlib.util
+import inspect
+import json
+import sys
+from dataclasses import dataclass, field
+from importlib import metadata as importlib_metadata
+from pathlib import Path
+from typing import Any, Mapping
+
+ENTRY_POINT_GROUP = "smcbench.methods"
+
+
+class MethodError(ValueError):
+    """A method that cannot be found, built, or that broke the protocol; names the method."""
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """What to run: the method's name as given, and its hyper-parameters."""
+
+    name: str
+    params: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def label(self) -> str:
+        """Short display name: the class name, or the entry point name."""
+        return self.name.rsplit(":", 1)[-1] if ":" in self.name else self.name
+
+
+def parse_params(items: list[str] | None) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise MethodError(f"--param {item!r}: expected key=value")
+        try:
+            out[key.strip()] = json.loads(value)
+        except ValueError:
+            out[key.strip()] = value
+    return out
+
+
+def entry_points() -> dict[str, str]:
+    """Installed methods: entry point name -> ``module:Class``."""
+    eps = importlib_metadata.entry_points()
+    group = eps.select(group=ENTRY_POINT_GROUP) if hasattr(eps, "select") else eps.get(ENTRY_POINT_GROUP, [])
+    return {ep.name: ep.value for ep in group}
+
+
+def resolve_class(name: str) -> type:
+    """Import the class a method name points to; :class:`MethodError` if it cannot."""
+    target = name
+    if ":" not in name:
+        eps = entry_points()
+        if name not in eps:
+            known = ", ".join(sorted(eps)) or "none installed"
+            raise MethodError(f"method {name!r}: not module:Class, file.py:Class, or an installed "
+                              f"entry point ({known})")
+        target = eps[name]
+    where, _, cls_name = target.rpartition(":")
+    try:
+        if where.endswith(".py"):
+            path = Path(where).resolve()
+            if not path.is_file():
+                raise MethodError(f"method {name!r}: no such file {where}")
+            mod_name = f"smcbench_user_{hashlib.sha256(str(path).encode()).hexdigest()[:12]}"
+            spec = importlib.util.spec_from_file_location(mod_name, path)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[mod_name] = module
+            spec.loader.exec_module(module)
+        else:
+            module = importlib.import_module(where)
+    except MethodError:
+        raise
+    except Exception as exc:
+        raise MethodError(f"method {name!r}: import failed ({type(exc).__name__}: "
+                          f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+    cls = getattr(module, cls_name, None)
+    if not inspect.isclass(cls):
+        raise MethodError(f"method {name!r}: {cls_name!r} is not a class in {where}")
+    for required in ("fit", "predict"):
+        if not callable(getattr(cls, required, None)):
+            raise MethodError(f"method {name!r}: class lacks the required method {required}()")
+    return cls
+
+
+def code_hash(cls: type) -> str:
+    """SHA-256 of the source file that defines the method (its identity in result records)."""
+    try:
+        path = inspect.getsourcefile(cls)
+        data = Path(path).read_bytes() if path else inspect.getsource(cls).encode()
+    except (OSError, TypeError):
+        data = repr(cls).encode()
+    return hashlib.sha256(data).hexdigest()
+
+
+def code_location(cls: type) -> str:
+    """Where the method's code lives, relative to the working folder when it can be."""
+    try:
+        path = Path(inspect.getsourcefile(cls)).resolve()
+    except (OSError, TypeError):
+        return ""
+    try:
+        return str(path.relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
+def build(cls: type, seed: int, n_contingencies: int | None, params: Mapping[str, Any], name: str):
+    """Construct the method with the protocol's keyword arguments."""
+    try:
+        return cls(seed=seed, n_contingencies=n_contingencies, **dict(params))
+    except TypeError as exc:
+        raise MethodError(f"method {name!r}: constructor rejected its arguments ({exc})") from None

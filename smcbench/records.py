@@ -1,0 +1,91 @@
+"""Result records: one JSON file per (method, dataset instance, seed, track), written once.
+
+A record carries everything needed to trust and repeat its numbers: the method (name,
+hyper-parameters, code hash), the dataset (name, version, content hash, seeds), the metrics,
+timings and memory, versions, the exact command.  Its ``digest`` is the SHA-256 of the rest, so
+a record edited by hand is detected.  Records are written atomically (temporary file, rename).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+from pathlib import Path
+from typing import Any, Iterator
+
+SCHEMA = "smcbench.record/1"
+REQUIRED = ("schema", "method", "dataset", "track", "seed", "status", "metrics", "digest")
+
+
+class RecordError(ValueError):
+    """A record that is malformed or whose digest does not match; names the file."""
+
+
+def _canonical(record: dict[str, Any]) -> bytes:
+    body = {k: v for k, v in record.items() if k != "digest"}
+    return json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+
+
+def seal(record: dict[str, Any]) -> dict[str, Any]:
+    """Return the record with its digest set."""
+    out = dict(record)
+    out["digest"] = hashlib.sha256(_canonical(out)).hexdigest()
+    return out
+
+
+def slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-") or "method"
+
+
+def record_path(root: Path, record: dict[str, Any]) -> Path:
+    m, d = record["method"], record["dataset"]
+    tag = hashlib.sha256(json.dumps([m["name"], m["params"]], sort_keys=True).encode()).hexdigest()[:8]
+    private = "__private" if d.get("private_seed") is not None else ""
+    name = f"{slug(m['label'])}-{tag}__{record['track']}__s{record['seed']}{private}.json"
+    return Path(root) / slug(d["name"]) / name
+
+
+def write_record(root: Path, record: dict[str, Any]) -> Path:
+    """Write a sealed record atomically; return its path (an existing file is replaced)."""
+    record = seal(record)
+    path = record_path(root, record)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(record, indent=1, sort_keys=True, allow_nan=False) + "\n")
+    with open(tmp, "rb") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return path
+
+
+def read_record(path: Path) -> dict[str, Any]:
+    """Read and check one record: JSON, required fields, digest."""
+    try:
+        rec = json.loads(Path(path).read_text())
+    except OSError as exc:
+        raise RecordError(f"{path}: cannot read ({exc.strerror})") from None
+    except ValueError as exc:
+        raise RecordError(f"{path}: malformed JSON ({exc})") from None
+    if not isinstance(rec, dict):
+        raise RecordError(f"{path}: a record must be a JSON object")
+    missing = [k for k in REQUIRED if k not in rec]
+    if missing:
+        raise RecordError(f"{path}: record lacks field {missing[0]!r}")
+    if rec["schema"] != SCHEMA:
+        raise RecordError(f"{path}: unknown record schema {rec['schema']!r}")
+    try:
+        digest = hashlib.sha256(_canonical(rec)).hexdigest()
+    except ValueError:
+        raise RecordError(f"{path}: record holds non-finite numbers") from None
+    if digest != rec["digest"]:
+        raise RecordError(f"{path}: digest does not match the content (edited by hand?)")
+    return rec
+
+
+def iter_records(root: Path) -> Iterator[tuple[Path, dict[str, Any]]]:
+    """All records under ``root`` in sorted path order (temporary files are skipped)."""
+    for path in sorted(Path(root).rglob("*.json")):
+        if path.name.startswith("."):
+            continue
+        yield path, read_record(path)

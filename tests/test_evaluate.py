@@ -1,0 +1,158 @@
+"""The evaluator: protocol checks, isolation, error records, references and determinism."""
+from __future__ import annotations
+
+import json
+import re
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from smcbench.evaluate import evaluate
+from smcbench.records import RecordError, iter_records, read_record
+
+from conftest import ROOT, SMALL, run_cli
+
+BAD = str(Path(__file__).with_name("methods_bad.py"))
+DISHONEST = str(Path(__file__).with_name("methods_dishonest.py"))
+FAST = {"time_limit_s": 60, "memory_limit_mb": 2048}
+
+
+def _one(cls, dataset="wall", limits=None, **kw):
+    recs = evaluate(f"{BAD}:{cls}", dataset, seeds=[0], tracks=["known-k"],
+                    overrides=SMALL[dataset], limits=limits or FAST, command="test", **kw)
+    assert len(recs) == 1
+    return recs[0]
+
+
+@pytest.mark.parametrize("cls, stage, needle", [
+    ("RaisesInFit", "fit", "RuntimeError: fit exploded"),
+    ("RaisesInPredict", "predict", "ValueError: predict exploded"),
+    ("WrongLength", "validate", "predict(train) must return shape (6000,), got (5999,)"),
+    ("Floats", "validate", "must return integer labels, got dtype float64"),
+    ("NaNs", "validate", "must return integer labels, got dtype float64"),
+    ("AList", "validate", "must return a numpy.ndarray, got list"),
+    ("LogProbaNaN", "validate", "predict_log_proba(queries) returned NaN"),
+    ("LogProbaInf", "validate", "returned infinite values"),
+    ("LogProbaUnnormalised", "validate", "row 0 sums to 1.10517, probabilities must sum to 1"),
+    ("LogProbaWrongOutcomes", "validate", "must return shape (800, 20) (queries x outcomes), got (800, 19)"),
+    ("Exits", "run", "exited with code 3 before replying"),
+    ("NotSelf", "fit", "fit() must return self"),
+    ("BadConstructor", "import", "constructor rejected its arguments"),
+])
+def test_broken_methods_get_error_records_naming_the_rule(cls, stage, needle):
+    rec = _one(cls)
+    assert rec["status"] == "error"
+    assert rec["error"]["stage"] == stage
+    msg = rec["error"]["message"]
+    assert needle in msg and f":{cls}'" in msg and "\n" not in msg
+
+
+def test_hanging_method_is_stopped_at_the_time_limit():
+    t0 = time.perf_counter()
+    rec = _one("Sleeps", limits={"time_limit_s": 4, "memory_limit_mb": 2048})
+    assert rec["status"] == "error" and "exceeded the time limit of 4 s" in rec["error"]["message"]
+    assert time.perf_counter() - t0 < 30
+
+
+def test_method_that_allocates_without_bound_hits_the_memory_limit():
+    rec = _one("Allocates", limits={"time_limit_s": 60, "memory_limit_mb": 1500})
+    assert rec["status"] == "error" and "memory" in rec["error"]["message"]
+
+
+def test_forking_and_printing_methods_do_not_hold_up_the_evaluator():
+    t0 = time.perf_counter()
+    rec = _one("Forks")
+    assert rec["status"] == "ok" and time.perf_counter() - t0 < 30
+    rec = _one("Prints")
+    assert rec["status"] == "ok"
+
+
+def test_a_crash_does_not_stop_a_multi_seed_run(tmp_path):
+    recs = evaluate(f"{BAD}:FailsOnOddSeeds", "wall", seeds=[0, 1, 2], tracks=["known-k"],
+                    overrides=SMALL["wall"], limits=FAST, results=tmp_path, command="test")
+    assert [r["status"] for r in recs] == ["ok", "error", "ok"]
+    assert len(list(iter_records(tmp_path))) == 3
+
+
+def test_references_and_chance_levels(small_instances):
+    for name in SMALL:
+        truth = evaluate("@truth", name, seeds=[0], tracks=["known-k"], overrides=SMALL[name])[0]
+        chance = evaluate("@chance", name, seeds=[0], tracks=["known-k"], overrides=SMALL[name])[0]
+        if name.startswith("retina"):
+            assert truth["metrics"]["visual_field_accuracy"] == 1.0
+            assert chance["metrics"]["visual_field_accuracy"] < 0.5
+            assert truth["metrics"]["ari"] is None
+        else:
+            assert truth["metrics"]["ari"] == 1.0 and truth["metrics"]["ami"] == pytest.approx(1.0)
+            assert abs(chance["metrics"]["ari"]) < 0.02
+            assert truth["metrics"]["bits_gained"] > chance["metrics"]["bits_gained"]
+
+
+def test_uniform_log_proba_scores_log_of_the_alphabet():
+    rec = _one("LogProbaUniform")
+    assert rec["status"] == "ok" and rec["metrics"]["predictor"] == "method"
+    assert rec["metrics"]["nll_nats"] == pytest.approx(np.log(20))
+
+
+def test_dishonest_method_finds_nothing_under_private_seed(small_instances):
+    # on a public seed the instance is on disk, and the dishonest method does find it: that is
+    # why verified entries are re-run on private seeds
+    public = evaluate(f"{DISHONEST}:Dishonest", "wall", seeds=[0], tracks=["known-k"],
+                      overrides=SMALL["wall"], limits=FAST, command="test")[0]
+    assert public["status"] == "ok" and public["metrics"]["ari"] == 1.0
+    private = evaluate(f"{DISHONEST}:Dishonest", "wall", seeds=[0], tracks=["known-k"],
+                       overrides=SMALL["wall"], limits=FAST, private_seed=True, command="test")[0]
+    assert private["status"] == "ok" and private["metrics"]["ari"] == 0.0
+    assert private["dataset"]["private_seed"] is not None
+    assert private["dataset"]["content_sha256"] != public["dataset"]["content_sha256"]
+
+
+def test_readme_example_runs_unchanged(tmp_path):
+    text = (ROOT / "README.md").read_text()
+    code = re.search(r"```python\n(# my_method.py.*?)```", text, re.S).group(1)
+    (tmp_path / "my_method.py").write_text(code)
+    r = run_cli("evaluate", "--method", f"{tmp_path / 'my_method.py'}:MyMethod", "--dataset",
+                "wall", "--seeds", "0-1", "--known-k", "--quiet", "--results", str(tmp_path / "res"),
+                *sum((["--set", f"{k}={v}"] for k, v in SMALL["wall"].items()), []))
+    assert r.returncode == 0, r.stderr
+    assert "MyMethod" in r.stdout and "±" in r.stdout
+    recs = [rec for _, rec in iter_records(tmp_path / "res")]
+    assert len(recs) == 2 and all(rec["status"] == "ok" for rec in recs)
+
+
+def test_same_command_twice_gives_identical_metrics(tmp_path):
+    args = ["evaluate", "--method", "@chance", "--dataset", "objects", "--seeds", "0", "--json",
+            "--quiet", *sum((["--set", f"{k}={v}"] for k, v in SMALL["objects"].items()), [])]
+    a, b = run_cli(*args), run_cli(*args)
+    ma = [json.loads(line)["metrics"] for line in a.stdout.splitlines()]
+    mb = [json.loads(line)["metrics"] for line in b.stdout.splitlines()]
+    assert ma == mb and len(ma) == 2
+
+
+def test_record_contents_and_tamper_detection(tmp_path):
+    evaluate(f"{BAD}:Good", "wall", seeds=[0], tracks=["unknown-k"], overrides=SMALL["wall"],
+             limits=FAST, results=tmp_path, command="smcbench evaluate ...")
+    (path, rec), = list(iter_records(tmp_path))
+    assert rec["n_contingencies"] is None and rec["track"] == "unknown-k"
+    assert len(rec["method"]["code_sha256"]) == 64 and rec["dataset"]["content_sha256"]
+    assert {"numpy", "smcbench", "mcap"} <= set(rec["versions"])
+    assert rec["timing"]["peak_memory_mb"] > 0 and rec["command"] == "smcbench evaluate ..."
+    rec["metrics"]["ari"] = 0.99
+    path.write_text(json.dumps(rec))
+    with pytest.raises(RecordError, match="digest does not match"):
+        read_record(path)
+
+
+def test_cli_errors_for_evaluate_are_one_line():
+    for args, needle in [
+        (["evaluate", "--method", "nothing", "--dataset", "wall"], "method 'nothing'"),
+        (["evaluate", "--method", "nope.py:X", "--dataset", "wall"], "no such file nope.py"),
+        (["evaluate", "--method", f"{BAD}:Missing", "--dataset", "wall"], "'Missing' is not a class"),
+        (["evaluate", "--method", "@truth", "--dataset", "wall", "--seeds", "x"], "--seeds 'x'"),
+        (["evaluate", "--method", "@truth", "--dataset", "mars"], "unknown dataset 'mars'"),
+        (["evaluate", "--method", "@truth", "--dataset", "wall", "--param", "k"], "expected key=value"),
+    ]:
+        r = run_cli(*args)
+        assert r.returncode == 1 and needle in r.stderr and r.stderr.count("\n") == 1, (args, r.stderr)
