@@ -51,6 +51,7 @@ EXPECTED_OUTPUT_FORMAT = {
                     "step; ids are shared between calls (train and test)",
     "predict_log_proba(queries)": "optional; numpy.ndarray of float dtype, shape (len(queries), "
                                   "queries.n_outcomes), finite, each row's logsumexp = 0",
+    "summary_": "optional attribute after fit: dict of JSON scalars (k, inflation, ...), recorded",
     "visual_field_map()": "optional, retina only; numpy.ndarray of integer dtype, shape "
                           "(n_saccades, n_fields), entries in [-1, n_fields)",
 }
@@ -105,6 +106,22 @@ def check_outputs(outputs: dict[str, Any], n_train: int, n_test: int, queries, w
     if "visual_field_map" in outputs:
         out["visual_field_map"] = check_map(outputs["visual_field_map"],
                                             (len(world.commands), world.n_fields))
+    if "summary" in outputs:
+        out["summary"] = check_summary(outputs["summary"])
+    return out
+
+
+def check_summary(summary: Any) -> dict[str, Any]:
+    """A method's ``summary_``: a small dict of JSON scalars (what it chose: k, inflation...)."""
+    out = {}
+    for key, value in list(summary.items())[:20]:
+        if isinstance(value, (np.integer, np.floating, np.bool_)):
+            value = value.item()
+        if not isinstance(key, str) or not isinstance(value, (int, float, str, bool, type(None))):
+            raise OutputError("summary_ must map names to JSON scalars (int, float, str, bool)")
+        if isinstance(value, float) and not np.isfinite(value):
+            raise OutputError(f"summary_[{key!r}] is not finite")
+        out[key[:60]] = value[:200] if isinstance(value, str) else value
     return out
 
 
@@ -298,7 +315,7 @@ def run_one(method: MethodSpec, ds: Dataset, track: str, seed: int, command: str
                    error={"stage": outcome.stage, "message": f"method {method.name!r}: "
                           f"{outcome.error}", "log_tail": outcome.log_tail[-500:]})
         return seal(rec)
-    rec.update(status="ok", error=None, timing=timing,
+    rec.update(status="ok", error=None, timing=timing, summary=checked.get("summary", {}),
                metrics=score(ds, checked, ev["alpha"], cache))
     return seal(rec)
 

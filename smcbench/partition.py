@@ -49,22 +49,27 @@ DENSE_EIGH_MAX_N = 200
 # --------------------------------------------------------------------------
 # helpers
 # --------------------------------------------------------------------------
-def _as_csr(A, name: str = "A") -> sp.csr_array:
-    """Validate ``A`` (square, finite, non-negative) and return a float64 CSR copy."""
+def _as_csr(A, name: str = "A", copy: bool = True) -> sp.csr_array:
+    """Validate ``A`` (square, finite, non-negative) and return it as float64 CSR
+    (a copy unless ``copy=False``, in which case it may share ``A``'s arrays)."""
     if sp.issparse(A):
-        X = sp.csr_array(A, dtype=np.float64, copy=True)
+        X = sp.csr_array(A, dtype=np.float64, copy=copy)
     elif isinstance(A, np.ndarray) and A.ndim == 2:
         X = sp.csr_array(A.astype(np.float64))
     else:
         raise ValueError(f"{name} must be a 2-D scipy.sparse matrix, got {type(A).__name__}")
     if X.ndim != 2 or X.shape[0] != X.shape[1]:
         raise ValueError(f"{name} must be square, got shape {X.shape}")
-    X.sum_duplicates()
+    if not X.has_canonical_format:
+        if not copy:
+            X = X.copy()
+        X.sum_duplicates()
     if not np.isfinite(X.data).all():
         raise ValueError(f"{name} must be finite (found NaN or inf)")
     if X.nnz and X.data.min() < 0:
         raise ValueError(f"{name} must be non-negative (min entry {X.data.min():g})")
-    X.eliminate_zeros()
+    if copy:
+        X.eliminate_zeros()
     return X
 
 
@@ -118,13 +123,12 @@ def symmetrize(T) -> sp.csr_array:
     Self-transitions are dropped because they say nothing about which states
     belong together; explicit zeros are removed.
     """
-    X = _as_csr(T, "T")
-    S = ((X + X.T) * 0.5).tocoo()
-    keep = S.row != S.col
-    n = X.shape[0]
-    out = sp.csr_array((S.data[keep], (S.row[keep], S.col[keep])), shape=(n, n))
-    out.eliminate_zeros()
-    return out
+    X = _as_csr(T, "T", copy=False)
+    S = sp.csr_array(X + X.T)
+    S.data[_row_ids(S) == S.indices] = 0.0
+    S.eliminate_zeros()
+    S.data *= 0.5
+    return S
 
 
 # --------------------------------------------------------------------------
@@ -218,8 +222,10 @@ def spectral_partition(
         else:
             init_lab = _cluster_qr(X)
             used = np.unique(init_lab)
+            idx = np.searchsorted(used, init_lab)
             cent = np.zeros((used.size, k))
-            np.add.at(cent, np.searchsorted(used, init_lab), X)
+            np.add.at(cent, idx, X)
+            cent /= np.bincount(idx)[:, None]
             km = KMeans(n_clusters=used.size, init=cent, n_init=1, random_state=seed)
         lab = km.fit_predict(X)
     else:
@@ -252,19 +258,111 @@ def eigengap_k(A, k_max: int, seed: int, tol: float = 1e-6) -> int:
 # --------------------------------------------------------------------------
 # 3. Markov clustering (van Dongen 2000)
 # --------------------------------------------------------------------------
-def _prune_rows(P: sp.csr_array, threshold: float, max_per_row: int | None) -> sp.csr_array:
-    """Drop entries below ``threshold`` (never a row's maximum), keep at most ``max_per_row``."""
-    keep = (P.data >= threshold) | (P.data >= _row_max(P)[_row_ids(P)])
-    if max_per_row is not None and np.diff(P.indptr).max(initial=0) > max_per_row:
-        rows = _row_ids(P)
-        order = np.lexsort((P.indices, -P.data, rows))
-        rank = np.empty_like(order)
-        rank[order] = np.arange(order.size) - P.indptr[rows[order]]
-        keep &= rank < max_per_row
-    if not keep.all():
-        P.data[~keep] = 0.0
+try:  # scipy's own SpGEMM kernel, called without its symbolic sizing pass
+    from scipy.sparse._sparsetools import csr_matmat as _csr_matmat
+except ImportError:  # pragma: no cover - private API moved
+    _csr_matmat = None
+
+
+def _spgemm(A: sp.csr_array, B: sp.csr_array, bound: int) -> sp.csr_array:
+    """``A @ B`` for CSR operands with int32 indices, given an upper bound on
+    the result's entries.
+
+    scipy's ``A @ B`` first runs a symbolic pass to size the output (about a
+    third of the cost); MCL already knows a bound, so the numeric kernel is
+    called directly.  Falls back to ``A @ B`` if that private kernel is absent
+    or the operands are not int32-indexed.
+    """
+    ok = (_csr_matmat is not None and bound < np.iinfo(np.int32).max
+          and all(x.dtype == np.int32 for x in (A.indptr, A.indices, B.indptr, B.indices)))
+    if not ok:
+        return sp.csr_array(A @ B)
+    m, n = A.shape[0], B.shape[1]
+    indptr = np.empty(m + 1, dtype=np.int32)
+    indices = np.empty(bound, dtype=np.int32)
+    data = np.empty(bound, dtype=np.float64)
+    try:
+        _csr_matmat(m, n, A.indptr, A.indices, A.data, B.indptr, B.indices, B.data,
+                    indptr, indices, data)
+    except (TypeError, ValueError):  # pragma: no cover - private signature changed
+        return sp.csr_array(A @ B)
+    nnz = int(indptr[-1])
+    return sp.csr_array((data[:nnz], indices[:nnz], indptr), shape=(m, n))
+
+
+def _inflate_prune(P: sp.csr_array, inflation: float, threshold: float,
+                   max_per_row: int | None) -> sp.csr_array:
+    """Inflate rows, drop entries below ``threshold`` of the row mass (never the
+    row maximum), keep at most ``max_per_row`` largest, renormalise rows (in place)."""
+    m = P.shape[0]
+    if inflation == 2.0:
+        np.square(P.data, out=P.data)
+    else:
+        np.power(P.data, inflation, out=P.data)
+    counts = np.diff(P.indptr)
+    nz = counts > 0
+    starts = P.indptr[:-1][nz]
+    cut = np.zeros(m)
+    cut[nz] = np.minimum(threshold * np.add.reduceat(P.data, starts),
+                         np.maximum.reduceat(P.data, starts))
+    drop = P.data < np.repeat(cut, counts)
+    if drop.any():
+        P.data[drop] = 0.0
         P.eliminate_zeros()
-    return _normalize_rows(P)
+        counts = np.diff(P.indptr)
+    if max_per_row is not None:
+        big = counts > max_per_row
+        if big.any():
+            # rank entries inside the oversized rows only (value desc, column asc)
+            pos = np.flatnonzero(np.repeat(big, counts))
+            rows = np.repeat(np.flatnonzero(big), counts[big])
+            order = np.lexsort((P.indices[pos], -P.data[pos], rows))
+            rank = np.empty_like(order)
+            rank[order] = np.arange(order.size) - np.repeat(
+                np.cumsum(counts[big]) - counts[big], counts[big])
+            P.data[pos[rank >= max_per_row]] = 0.0
+            P.eliminate_zeros()
+            counts = np.diff(P.indptr)
+    nz = counts > 0
+    rsum = np.ones(m)
+    rsum[nz] = np.add.reduceat(P.data, P.indptr[:-1][nz])
+    P.data /= np.repeat(rsum, counts)
+    return P
+
+
+def _mcl_step(P: sp.csr_array, expansion: int, inflation: float, threshold: float,
+              max_per_row: int | None, chunk_nnz: int = 1_000_000) -> sp.csr_array:
+    """One MCL iteration on row-stochastic ``P``: expand, inflate, prune.
+
+    Rows are processed in blocks whose product has at most about
+    ``chunk_nnz`` entries before pruning (a loop over blocks, not nodes), so
+    the unpruned expansion never exists as a whole and stays cache-sized.
+    """
+    n = P.shape[0]
+    if P.nnz < np.iinfo(np.int32).max and n < np.iinfo(np.int32).max:
+        P = sp.csr_array((P.data, P.indices.astype(np.int32, copy=False),
+                          P.indptr.astype(np.int32, copy=False)), shape=P.shape)
+    counts = np.diff(P.indptr)
+    # upper bound of the entries of each row of P @ P (P has no empty row)
+    est = np.add.reduceat(counts[P.indices], P.indptr[:-1])
+    np.minimum(est, n, out=est)
+    cum = np.concatenate(([0], np.cumsum(est)))
+    edges = np.searchsorted(cum, np.arange(chunk_nnz, cum[-1], chunk_nnz))
+    bounds = np.unique(np.concatenate(([0], edges, [n])))
+    parts = []
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        R = _spgemm(P[a:b], P, int(cum[b] - cum[a]))
+        for _ in range(expansion - 2):
+            R = sp.csr_array(R @ P)
+        parts.append(_inflate_prune(R, inflation, threshold, max_per_row))
+    if len(parts) == 1:
+        return parts[0]
+    data = np.concatenate([q.data for q in parts])
+    indices = np.concatenate([q.indices for q in parts])
+    indptr = np.concatenate([[0]] + [np.diff(q.indptr) for q in parts]).cumsum()
+    idx = np.int32 if indptr[-1] < np.iinfo(np.int32).max else np.int64
+    return sp.csr_array((data, indices.astype(idx, copy=False), indptr.astype(idx)),
+                        shape=(n, n))
 
 
 def markov_partition(
@@ -318,14 +416,13 @@ def markov_partition(
     # Row-stochastic P is the transpose of mcl's column-stochastic matrix,
     # so expansion is P^e and inflation acts on rows.
     for _ in range(max_iter):
-        Q = P
-        for _ in range(int(expansion) - 1):
-            Q = Q @ P
-        Q = sp.csr_array(Q)
-        Q.data **= inflation
-        Q = _normalize_rows(Q)
-        Q = _prune_rows(Q, prune_threshold, max_per_column)
-        delta = abs(Q - P).max() if Q.nnz or P.nnz else 0.0
+        Q = _mcl_step(P, int(expansion), inflation, prune_threshold, max_per_column)
+        # every stored entry is >= prune_threshold, so a change of sparsity
+        # pattern already means a change > tol; only then compare values
+        if Q.nnz == P.nnz or tol >= prune_threshold:
+            delta = abs(Q - P).max()
+        else:
+            delta = np.inf
         P = Q
         if delta < tol:
             break
@@ -375,7 +472,8 @@ def _igraph_graph(W: sp.csr_array):
     import igraph as ig
 
     U = sp.triu(W, k=1, format="coo")
-    g = ig.Graph(n=W.shape[0], edges=np.column_stack((U.row, U.col)).tolist())
+    # a list of int tuples is the fastest input igraph takes (2x an ndarray)
+    g = ig.Graph(n=W.shape[0], edges=list(zip(U.row.tolist(), U.col.tolist())))
     return g, U.data
 
 

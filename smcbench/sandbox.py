@@ -78,6 +78,9 @@ def _child_main(reply_fd: int) -> None:
             stage = "predict_log_proba"
             out["log_proba"] = method.predict_log_proba(inputs["queries"])
         timings["predict_s"] = time.perf_counter() - t0
+        summary = getattr(method, "summary_", None)
+        if isinstance(summary, dict):
+            out["summary"] = summary
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB -> MiB
         stage = "reply"
         data = pickle.dumps({"ok": True, "outputs": out, "timings": timings,
