@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -14,12 +13,13 @@ class CLIError(Exception):
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
-    from .generate import GenerationError, VerifyError
+    from .generate import VerifyError
     from .logs import LogError
     from .methods import MethodError
+    from .leaderboard import LeaderboardError
     from .records import RecordError
     from .spec import SpecError
-    return (CLIError, SpecError, MethodError, RecordError, LogError, VerifyError, GenerationError, FileNotFoundError,
+    return (CLIError, SpecError, MethodError, RecordError, LeaderboardError, LogError, VerifyError, FileNotFoundError,
             PermissionError, IsADirectoryError)
 
 

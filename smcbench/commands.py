@@ -79,7 +79,64 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0 if all(r["status"] == "ok" for r in records) else 1
 
 
+def cmd_leaderboard(args: argparse.Namespace) -> int:
+    from .leaderboard import write_leaderboard
+    write_leaderboard(Path(args.results), Path(args.out),
+                      readme=Path(args.readme) if args.readme else None, variants=args.variants)
+    print(args.out)
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .reproduce import reproduce
+    if args.quick:
+        root = Path(args.results or ".smcbench-quick/results")
+        out = Path(args.out or ".smcbench-quick/leaderboard.md")
+        root.mkdir(parents=True, exist_ok=True)
+        readme = None
+    else:
+        root, out = Path(args.results or "results"), Path(args.out or "leaderboard.md")
+        readme = Path("README.md") if Path("README.md").exists() and args.results is None else None
+    counts = reproduce(root, out, quick=args.quick, jobs=args.jobs, force=args.force,
+                       readme=readme)
+    print(f"{out}: {counts['kept']} records kept, {counts['run']} run, {counts['failed']} failed")
+    return 0 if counts["failed"] == 0 else 1
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from .plot import plot_all
+    for path in plot_all(Path(args.out), results_dir=Path(args.results) if args.results else None,
+                         seed=args.seed):
+        print(path)
+    return 0
+
+
 def register(sub) -> None:
+    s = sub.add_parser("leaderboard", help="render leaderboard.md from result records")
+    s.add_argument("--results", default="results", metavar="DIR")
+    s.add_argument("--out", default="leaderboard.md", metavar="FILE")
+    s.add_argument("--readme", metavar="FILE", help="also refresh the headline table in this README")
+    s.add_argument("--variants", action="store_true",
+                   help="accept records of datasets with overrides (as written by reproduce --quick)")
+    s.set_defaults(func=cmd_leaderboard)
+
+    s = sub.add_parser("reproduce", help="generate all standard datasets, run the baselines and "
+                       "references on 5 seeds in both tracks, render the leaderboard (resumes)")
+    s.add_argument("--quick", action="store_true",
+                   help="a small version (tiny datasets, one seed) into .smcbench-quick/")
+    s.add_argument("--jobs", type=int, default=2, help="runs in parallel (default 2)")
+    s.add_argument("--force", action="store_true", help="recompute every record")
+    s.add_argument("--results", metavar="DIR", help="records folder (default results/)")
+    s.add_argument("--out", metavar="FILE", help="leaderboard file (default leaderboard.md)")
+    s.set_defaults(func=cmd_reproduce)
+
+    s = sub.add_parser("plot", help="write the paper's figures as PNG files")
+    s.add_argument("--out", default="plots", metavar="DIR")
+    s.add_argument("--results", default="results", metavar="DIR",
+                   help="records for the difficulty sweep")
+    s.add_argument("--seed", type=int, default=0)
+    s.set_defaults(func=cmd_plot)
+
     s = sub.add_parser("evaluate", help="score a method on datasets (ARI, log-likelihood)",
                        description="Fit METHOD on the train split, label and predict the test "
                        "split in an isolated child process, score against the hidden truth and "

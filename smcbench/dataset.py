@@ -6,7 +6,6 @@ read the hidden ones.  The evaluator hands methods the former and never the data
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any, Callable, Mapping
 

@@ -27,16 +27,15 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 from scipy.special import logsumexp
 
-from . import __version__, metrics
-from .dataset import Dataset, in_memory, load
-from .methods import MethodError, MethodSpec, code_hash, code_location, resolve_class
-from .predictor import implied_log_proba, retina_log_proba
+from . import __version__
+from .dataset import Dataset, in_memory
+from .methods import MethodSpec, code_hash, code_location, resolve_class, scorer_hash
+from .scoring import REFERENCES, _fill, reference_outputs, score
 from .records import SCHEMA, seal, write_record
 from .sandbox import run_method
 from .spec import DatasetSpec, resolve
 
 TRACKS = ("known-k", "unknown-k")
-REFERENCES = ("@truth", "@chance", "@marginal")
 #: tolerance on sum(exp(log_proba)) - 1 per query
 NORMALISATION_TOL = 1e-4
 
@@ -125,105 +124,6 @@ def check_summary(summary: Any) -> dict[str, Any]:
     return out
 
 
-def _fill(ds: Dataset, cache: dict) -> None:
-    """Read the observable inputs of an instance once per instance."""
-    if "train_obs" not in cache:
-        cache["train_obs"], cache["test_obs"] = ds.observations("train"), ds.observations("test")
-        cache["queries"] = ds.queries()
-
-
-# -- scoring -----------------------------------------------------------------------------------
-def scored_steps(ds: Dataset) -> tuple[np.ndarray | None, np.ndarray | None, int]:
-    """(mask of scored test steps, their truth labels, number excluded) for ARI."""
-    truth = ds.truth("test").steps
-    if ds.world.name == "wall":
-        lab = truth["wall"]
-        return np.ones(len(lab), bool), lab, 0
-    if ds.world.name == "objects":
-        lab = truth["patch"]
-        mask = lab >= 0
-        return mask, lab[mask], int((~mask).sum())
-    return None, None, 0
-
-
-def score(ds: Dataset, outputs: dict[str, Any], alpha: float, cache: dict) -> dict[str, Any]:
-    """All metrics of one run's validated outputs."""
-    world = ds.world
-    _fill(ds, cache)
-    if "answers" not in cache:
-        cache["answers"] = ds.answers()
-        cache["scored"] = scored_steps(ds)
-    train_obs, test_obs, queries, answers = (cache[k] for k in ("train_obs", "test_obs",
-                                                                 "queries", "answers"))
-    mask, truth, excluded = cache["scored"]
-    m: dict[str, Any] = {"n_queries": int(len(queries)),
-                         "n_labels": int(np.unique(outputs["labels_test"]).size)}
-    if mask is not None:
-        lab = outputs["labels_test"][mask]
-        m.update(ari=metrics.ari(truth, lab), ami=metrics.ami(truth, lab),
-                 n_scored=int(mask.sum()), n_excluded=excluded)
-    else:
-        m.update(ari=None, ami=None, n_scored=0, n_excluded=0)
-    # prediction
-    if world.name == "retina":
-        shape = (len(world.commands), world.n_fields)
-        if "marginal_ll" not in cache:
-            cache["marginal_ll"] = metrics.mean_log_likelihood(retina_log_proba(
-                world, train_obs, test_obs, np.full(shape, -1), queries, answers, alpha))
-        vf = outputs.get("visual_field_map")
-        true_map = world.visual_field_map()
-        if vf is not None:
-            m["visual_field_accuracy"] = metrics.map_accuracy(vf, true_map)
-        else:
-            m["visual_field_accuracy"] = None
-        m["env_predictability_bits"] = environment_predictability(
-            world, test_obs, queries.alphabet["codebook"], vf if vf is not None else true_map)
-        if "log_proba" in outputs:
-            lp = outputs["log_proba"][np.arange(len(queries)), answers]
-            m["predictor"] = "method"
-        else:
-            lp = retina_log_proba(world, train_obs, test_obs,
-                                  vf if vf is not None else np.full(shape, -1), queries, answers,
-                                  alpha)
-            m["predictor"] = "implied by the visual-field map"
-    else:
-        if "marginal_ll" not in cache:
-            zeros = np.zeros(len(train_obs), np.int64)
-            cache["marginal_ll"] = metrics.mean_log_likelihood(implied_log_proba(
-                world, train_obs, zeros, np.zeros(len(test_obs), np.int64), queries, answers, alpha))
-        if "log_proba" in outputs:
-            lp = outputs["log_proba"][np.arange(len(queries)), answers]
-            m["predictor"] = "method"
-        else:
-            lp = implied_log_proba(world, train_obs, outputs["labels_train"],
-                                   outputs["labels_test"], queries, answers, alpha)
-            m["predictor"] = "implied by the labels"
-    ll = metrics.mean_log_likelihood(lp)
-    m["nll_nats"] = -ll
-    m["marginal_nll_nats"] = -cache["marginal_ll"]
-    m["bits_gained"] = metrics.bits_gained(ll, cache["marginal_ll"])
-    return m
-
-
-def environment_predictability(world, obs, codebook: np.ndarray, vf_map: np.ndarray) -> float:
-    """Mean bias-corrected MI (bits) of field pairs (a before, b after) not linked by the map."""
-    pix = world.field_pixels()
-    codes = world.encode(codebook, obs.sensor[:, pix].reshape(len(obs), len(pix), -1))
-    i, j = obs.transitions()
-    match = np.all(obs.command[j][:, None, :] == world.commands[None], axis=2)
-    sacc = match.argmax(axis=1)
-    k = len(codebook)
-    values = []
-    for q in range(len(world.commands)):       # 8 x 16 pairs: a small fixed loop
-        sel = sacc == q
-        for a in range(world.n_fields):
-            for b in range(world.n_fields):
-                if vf_map[q, b] == a:
-                    continue
-                values.append(metrics.mutual_information_bits(codes[i[sel], a], codes[j[sel], b], k))
-    return float(np.mean(values)) if values else 0.0
-
-
 # -- runs --------------------------------------------------------------------------------------
 def _versions() -> dict[str, str]:
     out = {"smcbench": __version__, "python": sys.version.split()[0]}
@@ -249,34 +149,6 @@ def _base_record(method_block: dict, ds: Dataset, track: str, seed: int, command
             "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d")}
 
 
-def reference_outputs(name: str, ds: Dataset, seed: int) -> dict[str, Any]:
-    """Outputs of the evaluator's own reference rows: the truth, chance, the marginal."""
-    world = ds.world
-    n_train, n_test = len(ds.observations("train").t), len(ds.observations("test").t)
-    shape = (len(getattr(world, "commands", [])), getattr(world, "n_fields", 0))
-    label = world.truth_label
-    if name == "@truth":
-        out = {"labels_train": ds.truth("train").steps[label] if label else np.zeros(n_train, np.int64),
-               "labels_test": ds.truth("test").steps[label] if label else np.zeros(n_test, np.int64)}
-        if world.name == "retina":
-            out["visual_field_map"] = world.visual_field_map()
-    elif name == "@chance":
-        rng = np.random.default_rng([seed, 0xC4A2CE])
-        k = world.n_contingencies
-        out = {"labels_train": rng.integers(0, k, n_train), "labels_test": rng.integers(0, k, n_test)}
-        if world.name == "retina":
-            out["visual_field_map"] = rng.integers(-1, world.n_fields, shape)
-    elif name == "@marginal":
-        out = {"labels_train": np.zeros(n_train, np.int64), "labels_test": np.zeros(n_test, np.int64)}
-        if world.name == "retina":
-            out["visual_field_map"] = np.full(shape, -1, np.int64)
-    else:
-        raise MethodError(f"unknown reference {name!r} (known: {', '.join(REFERENCES)})")
-    out["labels_train"] = np.asarray(out["labels_train"], np.int64)
-    out["labels_test"] = np.asarray(out["labels_test"], np.int64)
-    return out
-
-
 def run_one(method: MethodSpec, ds: Dataset, track: str, seed: int, command: str = "",
             limits: dict | None = None, cache: dict | None = None) -> dict[str, Any]:
     """Evaluate one (method, instance, track, seed); return the sealed record (never raises
@@ -286,7 +158,7 @@ def run_one(method: MethodSpec, ds: Dataset, track: str, seed: int, command: str
     k = ds.world.n_contingencies if track == "known-k" else None
     if method.name in REFERENCES:
         block = {"name": method.name, "label": method.name, "params": {}, "reference": True,
-                 "code_sha256": "", "code": "smcbench/evaluate.py"}
+                 "code_sha256": scorer_hash(), "code": "smcbench/evaluate.py"}
         rec = _base_record(block, ds, track, seed, command)
         outputs = reference_outputs(method.name, ds, seed)
         rec.update(status="ok", error=None, metrics=score(ds, outputs, ev["alpha"], cache),
@@ -391,4 +263,4 @@ def load_spec(spec: DatasetSpec, seed: int) -> Dataset:
 
 
 __all__ = ["evaluate", "run_one", "score", "check_outputs", "EXPECTED_OUTPUT_FORMAT", "TRACKS",
-           "REFERENCES", "OutputError", "parse_seeds", "load", "resolve_class"]
+           "REFERENCES", "OutputError", "parse_seeds", "resolve_class"]

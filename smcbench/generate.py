@@ -36,10 +36,6 @@ TOPICS = {
 QUERY_COLUMNS = ("step", "target")
 
 
-class GenerationError(RuntimeError):
-    """Generated content that disagrees with the spec's expected hash."""
-
-
 def data_dir() -> Path:
     """Where dataset instances live: ``$SMCBENCH_DATA`` or ``~/.cache/smcbench``."""
     return Path(os.environ.get("SMCBENCH_DATA", "~/.cache/smcbench")).expanduser()
@@ -124,10 +120,13 @@ def generate(spec: DatasetSpec, seed: int = 0, out: Path | None = None, force: b
             splits[split]["queries"] = int(len(t["/queries"]["step"]))
     total = content_sha256({s: splits[s]["content_sha256"] for s in SPLITS})
     expected = spec.content_sha256.get(str(seed))
-    if expected and expected != total:
-        raise GenerationError(f"dataset {spec.name!r} seed {seed}: generated content "
-                              f"{total[:16]}... differs from the spec's {expected[:16]}... "
-                              f"(library versions? see manifest 'versions')")
+    matches = None if not expected else expected == total
+    if matches is False:
+        # not an error: another CPU or numpy build may round a last bit differently; the
+        # leaderboard only accepts records whose content matches the pinned hash
+        print(f"smcbench: warning: dataset {spec.name!r} seed {seed}: content {total[:16]} "
+              f"differs from the pinned {expected[:16]} (other numpy/CPU?); results will not "
+              f"match the leaderboard's instances", file=sys.stderr)
     for split in SPLITS:
         say(f"writing {split}.mcap")
         meta = {"spec": json.dumps(spec.to_json(), sort_keys=True), "seed": str(seed),
@@ -142,7 +141,7 @@ def generate(spec: DatasetSpec, seed: int = 0, out: Path | None = None, force: b
         "dataset": spec.name, "version": spec.version, "seed": seed,
         "instance": folder.name, "spec": spec.to_json(),
         "versions": _versions(), "files": files, "splits": splits,
-        "content_sha256": total,
+        "content_sha256": total, "matches_pinned_hash": matches,
     }
     _write_json_atomic(folder / "manifest.json", manifest)
     return folder

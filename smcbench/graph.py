@@ -20,7 +20,12 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .partition import symmetrize  # noqa: F401  (the toolkit's step 3, re-exported here)
+from .partition import symmetrize
+
+__all__ = ["sensorimotor_features", "KMeansStates", "PatchStates", "field_contents",
+           "field_codebook", "encode_fields", "transition_counts", "differential_counts",
+           "recurrence_counts", "row_normalize", "symmetrize", "knn_sparsify",
+           "labels_from_partition", "visual_field_map"]
 
 
 # -- 1. discretisation -------------------------------------------------------------------------
@@ -129,6 +134,27 @@ def transition_counts(states: np.ndarray, episode: np.ndarray, n_states: int) ->
     a, b = states[i], states[i + 1]
     ok = (a >= 0) & (b >= 0)
     return sp.coo_matrix((np.ones(ok.sum()), (a[ok], b[ok])), shape=(n_states, n_states)).tocsr()
+
+
+def differential_counts(states: np.ndarray, command: np.ndarray, episode: np.ndarray,
+                        n_states: int) -> tuple[sp.csr_matrix, np.ndarray]:
+    """Counts of ``(S_i, dM_q -> S_j)`` over consecutive steps (differential form).
+
+    Returns ``(C, commands)``: ``C`` has one row per (state, command) pair, row
+    ``i * len(commands) + q``, and one column per next state, so that row-normalising it gives
+    ``P(S_j | dM_q, S_i)``; ``commands`` lists the distinct displacements (rows of ``command``).
+    """
+    command = command.reshape(len(command), -1)
+    i = np.nonzero(episode[1:] == episode[:-1])[0]
+    j = i + 1
+    commands, q = np.unique(command[j], axis=0, return_inverse=True)
+    q = q.ravel()
+    a, b = states[i], states[j]
+    ok = (a >= 0) & (b >= 0)
+    rows = a[ok] * len(commands) + q[ok]
+    C = sp.coo_matrix((np.ones(ok.sum()), (rows, b[ok])),
+                      shape=(n_states * len(commands), n_states)).tocsr()
+    return C, commands
 
 
 def recurrence_counts(states: np.ndarray, motor: np.ndarray, episode: np.ndarray,

@@ -94,26 +94,64 @@ def resolve_class(name: str) -> type:
     return cls
 
 
+#: smcbench modules whose code shapes a method's scores: the toolkit and the scorer
+SCORER_MODULES = ("graph.py", "partition.py", "scoring.py", "metrics.py", "predictor.py",
+                  "tasks.py")
+
+
+def _package_dir() -> Path:
+    return Path(__file__).resolve().parent
+
+
+def scorer_hash() -> str:
+    """SHA-256 of smcbench's toolkit and scoring code (part of every record's code hash)."""
+    h = hashlib.sha256()
+    for name in SCORER_MODULES:
+        h.update(name.encode() + b"\0" + (_package_dir() / name).read_bytes())
+    return h.hexdigest()
+
+
 def code_hash(cls: type) -> str:
-    """SHA-256 of the source file that defines the method (its identity in result records)."""
+    """SHA-256 identifying the code behind a method's scores.
+
+    It covers the method's source file, its private sibling modules (``_*.py`` beside it, such
+    as the baselines' shared pipeline), and smcbench's toolkit and scorer: a change to any of
+    them changes the hash, so results are recomputed rather than reused.
+    """
+    h = hashlib.sha256()
     try:
-        path = inspect.getsourcefile(cls)
-        data = Path(path).read_bytes() if path else inspect.getsource(cls).encode()
+        path = Path(inspect.getsourcefile(cls)).resolve()
+        files = [path] + sorted(p for p in path.parent.glob("_*.py") if p.name != "__init__.py")
+        for f in files:
+            h.update(f.name.encode() + b"\0" + f.read_bytes())
     except (OSError, TypeError):
-        data = repr(cls).encode()
-    return hashlib.sha256(data).hexdigest()
+        h.update(repr(cls).encode())
+    h.update(scorer_hash().encode())
+    return h.hexdigest()
 
 
 def code_location(cls: type) -> str:
-    """Where the method's code lives, relative to the working folder when it can be."""
+    """Where the method's code lives, as a repository-relative path when it can be.
+
+    Installed baselines (``smcbench/baselines``) are reported as ``baselines/<file>``; other
+    files relative to the working folder; anything else by file name only, so that records do
+    not depend on where a machine keeps its files.
+    """
     try:
         path = Path(inspect.getsourcefile(cls)).resolve()
     except (OSError, TypeError):
         return ""
+    pkg = _package_dir()
+    for base, prefix in ((pkg / "baselines", "baselines"), (pkg.parent / "baselines", "baselines"),
+                         (pkg, "smcbench")):
+        try:
+            return f"{prefix}/{path.relative_to(base.resolve()).as_posix()}"
+        except ValueError:
+            continue
     try:
-        return str(path.relative_to(Path.cwd()))
+        return path.relative_to(Path.cwd()).as_posix()
     except ValueError:
-        return str(path)
+        return path.name
 
 
 def build(cls: type, seed: int, n_contingencies: int | None, params: Mapping[str, Any], name: str):

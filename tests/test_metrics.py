@@ -6,7 +6,7 @@ import pytest
 
 from smcbench import metrics
 from smcbench.dataset import in_memory
-from smcbench.evaluate import score
+from smcbench.scoring import score
 from smcbench.predictor import pooled_distribution, pooled_log_proba
 from smcbench.spec import resolve
 

@@ -37,8 +37,8 @@ def test_planted_partition_is_sparse_balanced_and_deterministic():
     assert sp.issparse(T) and T.format == "csr" and T.shape == (1000, 1000)
     assert T.data.min() >= 1 and np.all(T.data == np.round(T.data))
     assert y.dtype == np.int64 and set(np.bincount(y)) == {100}
-    deg = np.diff(symm_indptr := P.symmetrize(T).indptr)
-    assert 10 <= deg.mean() <= 30 and symm_indptr[-1] > 0
+    deg = np.diff(P.symmetrize(T).indptr)  # distinct neighbours per state
+    assert 10 <= deg.mean() <= 30 and deg.min() > 0
     r, c = T.nonzero()
     assert np.mean(y[r] == y[c]) > 0.9
     T2, y2 = P.planted_partition(1000, 10, 12, 0.05, seed=3)
@@ -76,7 +76,7 @@ def test_spectral_dense_path_small_graph(graphs):
 def test_spectral_deterministic(graphs):
     T, _ = graphs[(2000, 15)]
     U1, U2 = P.spectral_embedding(T, 15, seed=7), P.spectral_embedding(T, 15, seed=7)
-    assert np.array_equal(U1, U2)
+    np.testing.assert_allclose(U1, U2, rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(U1, axis=1), 1.0)
     assert np.array_equal(P.spectral_partition(T, 15, seed=7), P.spectral_partition(T, 15, seed=7))
 

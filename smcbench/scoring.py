@@ -1,0 +1,145 @@
+"""Scoring: which test steps count, the metrics of one run, and the reference rows.
+
+Pure functions of a dataset instance (truth included) and a method's validated outputs; see
+:mod:`smcbench.evaluate` for what is scored and why.  This module, with the toolkit and the
+metrics, is part of every record's code hash: changing it invalidates stored results.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import metrics
+from .dataset import Dataset
+from .methods import MethodError
+from .predictor import implied_log_proba, retina_log_proba
+
+REFERENCES = ("@truth", "@chance", "@marginal")
+
+
+def _fill(ds: Dataset, cache: dict) -> None:
+    """Read the observable inputs of an instance once per instance."""
+    if "train_obs" not in cache:
+        cache["train_obs"], cache["test_obs"] = ds.observations("train"), ds.observations("test")
+        cache["queries"] = ds.queries()
+
+
+# -- scoring -----------------------------------------------------------------------------------
+def scored_steps(ds: Dataset) -> tuple[np.ndarray | None, np.ndarray | None, int]:
+    """(mask of scored test steps, their truth labels, number excluded) for ARI."""
+    truth = ds.truth("test").steps
+    if ds.world.name == "wall":
+        lab = truth["wall"]
+        return np.ones(len(lab), bool), lab, 0
+    if ds.world.name == "objects":
+        lab = truth["patch"]
+        mask = lab >= 0
+        return mask, lab[mask], int((~mask).sum())
+    return None, None, 0
+
+
+def score(ds: Dataset, outputs: dict[str, Any], alpha: float, cache: dict) -> dict[str, Any]:
+    """All metrics of one run's validated outputs."""
+    world = ds.world
+    _fill(ds, cache)
+    if "answers" not in cache:
+        cache["answers"] = ds.answers()
+        cache["scored"] = scored_steps(ds)
+    train_obs, test_obs, queries, answers = (cache[k] for k in ("train_obs", "test_obs",
+                                                                 "queries", "answers"))
+    mask, truth, excluded = cache["scored"]
+    m: dict[str, Any] = {"n_queries": int(len(queries)),
+                         "n_labels": int(np.unique(outputs["labels_test"]).size)}
+    if mask is not None:
+        lab = outputs["labels_test"][mask]
+        m.update(ari=metrics.ari(truth, lab), ami=metrics.ami(truth, lab),
+                 n_scored=int(mask.sum()), n_excluded=excluded)
+    else:
+        m.update(ari=None, ami=None, n_scored=0, n_excluded=0)
+    # prediction
+    if world.name == "retina":
+        shape = (len(world.commands), world.n_fields)
+        if "marginal_ll" not in cache:
+            cache["marginal_ll"] = metrics.mean_log_likelihood(retina_log_proba(
+                world, train_obs, test_obs, np.full(shape, -1), queries, answers, alpha))
+        vf = outputs.get("visual_field_map")
+        true_map = world.visual_field_map()
+        if vf is not None:
+            m["visual_field_accuracy"] = metrics.map_accuracy(vf, true_map)
+        else:
+            m["visual_field_accuracy"] = None
+        m["env_predictability_bits"] = environment_predictability(
+            world, test_obs, queries.alphabet["codebook"], vf if vf is not None else true_map)
+        if "log_proba" in outputs:
+            lp = outputs["log_proba"][np.arange(len(queries)), answers]
+            m["predictor"] = "method"
+        else:
+            lp = retina_log_proba(world, train_obs, test_obs,
+                                  vf if vf is not None else np.full(shape, -1), queries, answers,
+                                  alpha)
+            m["predictor"] = "implied by the visual-field map"
+    else:
+        if "marginal_ll" not in cache:
+            zeros = np.zeros(len(train_obs), np.int64)
+            cache["marginal_ll"] = metrics.mean_log_likelihood(implied_log_proba(
+                world, train_obs, zeros, np.zeros(len(test_obs), np.int64), queries, answers, alpha))
+        if "log_proba" in outputs:
+            lp = outputs["log_proba"][np.arange(len(queries)), answers]
+            m["predictor"] = "method"
+        else:
+            lp = implied_log_proba(world, train_obs, outputs["labels_train"],
+                                   outputs["labels_test"], queries, answers, alpha)
+            m["predictor"] = "implied by the labels"
+    ll = metrics.mean_log_likelihood(lp)
+    m["nll_nats"] = -ll
+    m["marginal_nll_nats"] = -cache["marginal_ll"]
+    m["bits_gained"] = metrics.bits_gained(ll, cache["marginal_ll"])
+    return m
+
+
+def environment_predictability(world, obs, codebook: np.ndarray, vf_map: np.ndarray) -> float:
+    """Mean bias-corrected MI (bits) of field pairs (a before, b after) not linked by the map."""
+    pix = world.field_pixels()
+    codes = world.encode(codebook, obs.sensor[:, pix].reshape(len(obs), len(pix), -1))
+    i, j = obs.transitions()
+    match = np.all(obs.command[j][:, None, :] == world.commands[None], axis=2)
+    sacc = match.argmax(axis=1)
+    k = len(codebook)
+    values = []
+    for q in range(len(world.commands)):       # 8 x 16 pairs: a small fixed loop
+        sel = sacc == q
+        for a in range(world.n_fields):
+            for b in range(world.n_fields):
+                if vf_map[q, b] == a:
+                    continue
+                values.append(metrics.mutual_information_bits(codes[i[sel], a], codes[j[sel], b], k))
+    return float(np.mean(values)) if values else 0.0
+
+
+def reference_outputs(name: str, ds: Dataset, seed: int) -> dict[str, Any]:
+    """Outputs of the evaluator's own reference rows: the truth, chance, the marginal."""
+    world = ds.world
+    n_train, n_test = len(ds.observations("train").t), len(ds.observations("test").t)
+    shape = (len(getattr(world, "commands", [])), getattr(world, "n_fields", 0))
+    label = world.truth_label
+    if name == "@truth":
+        out = {"labels_train": ds.truth("train").steps[label] if label else np.zeros(n_train, np.int64),
+               "labels_test": ds.truth("test").steps[label] if label else np.zeros(n_test, np.int64)}
+        if world.name == "retina":
+            out["visual_field_map"] = world.visual_field_map()
+    elif name == "@chance":
+        rng = np.random.default_rng([seed, 0xC4A2CE])
+        k = world.n_contingencies
+        out = {"labels_train": rng.integers(0, k, n_train), "labels_test": rng.integers(0, k, n_test)}
+        if world.name == "retina":
+            out["visual_field_map"] = rng.integers(-1, world.n_fields, shape)
+    elif name == "@marginal":
+        out = {"labels_train": np.zeros(n_train, np.int64), "labels_test": np.zeros(n_test, np.int64)}
+        if world.name == "retina":
+            out["visual_field_map"] = np.full(shape, -1, np.int64)
+    else:
+        raise MethodError(f"unknown reference {name!r} (known: {', '.join(REFERENCES)})")
+    out["labels_train"] = np.asarray(out["labels_train"], np.int64)
+    out["labels_test"] = np.asarray(out["labels_test"], np.int64)
+    return out
