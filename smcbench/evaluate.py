@@ -150,7 +150,8 @@ def _base_record(method_block: dict, ds: Dataset, track: str, seed: int, command
 
 
 def run_one(method: MethodSpec, ds: Dataset, track: str, seed: int, command: str = "",
-            limits: dict | None = None, cache: dict | None = None) -> dict[str, Any]:
+            limits: dict | None = None, cache: dict | None = None,
+            protect: list[Path] | None = None) -> dict[str, Any]:
     """Evaluate one (method, instance, track, seed); return the sealed record (never raises
     for method faults: they become error records)."""
     cache = {} if cache is None else cache
@@ -161,7 +162,7 @@ def run_one(method: MethodSpec, ds: Dataset, track: str, seed: int, command: str
                  "code_sha256": scorer_hash(), "code": "smcbench/evaluate.py"}
         rec = _base_record(block, ds, track, seed, command)
         outputs = reference_outputs(method.name, ds, seed)
-        rec.update(status="ok", error=None, metrics=score(ds, outputs, ev["alpha"], cache),
+        rec.update(status="ok", error=None, metrics=_score(ds, outputs, ev["alpha"], cache),
                    timing={"fit_s": 0.0, "predict_s": 0.0, "peak_memory_mb": None})
         return seal(rec)
     cls = resolve_class(method.name)
@@ -171,8 +172,11 @@ def run_one(method: MethodSpec, ds: Dataset, track: str, seed: int, command: str
     _fill(ds, cache)
     inputs = {"train": cache["train_obs"], "test": cache["test_obs"], "queries": cache["queries"],
               "world": ds.world.name}
+    from .generate import data_dir
+    hide = [str(data_dir())] + ([str(ds.path)] if ds.path else [])
     outcome = run_method(method.name, method.params, seed, k, inputs,
-                         float(ev["time_limit_s"]), int(ev["memory_limit_mb"]))
+                         float(ev["time_limit_s"]), int(ev["memory_limit_mb"]), hide=hide,
+                         readonly=[str(p) for p in protect or []], threads=int(ev["threads"]))
     timing = {"fit_s": outcome.timings.get("fit_s"), "predict_s": outcome.timings.get("predict_s"),
               "fit_cpu_s": outcome.timings.get("fit_cpu_s"),
               "peak_memory_mb": None if np.isnan(outcome.peak_memory_mb) else outcome.peak_memory_mb}
@@ -187,9 +191,17 @@ def run_one(method: MethodSpec, ds: Dataset, track: str, seed: int, command: str
                    error={"stage": outcome.stage, "message": f"method {method.name!r}: "
                           f"{outcome.error}", "log_tail": outcome.log_tail[-500:]})
         return seal(rec)
+    rec["isolation"] = outcome.isolation
     rec.update(status="ok", error=None, timing=timing, summary=checked.get("summary", {}),
-               metrics=score(ds, checked, ev["alpha"], cache))
+               metrics=_score(ds, checked, ev["alpha"], cache))
     return seal(rec)
+
+
+def _score(ds: Dataset, outputs: dict, alpha: float, cache: dict) -> dict:
+    """Score with one BLAS/OpenMP thread: the same sums, hence metrics, on any setting."""
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(1):
+        return score(ds, outputs, alpha, cache)
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -239,7 +251,8 @@ def evaluate(method: str | MethodSpec, dataset: str | DatasetSpec, seeds: Iterab
         cache: dict = {}
         for track in tracks:
             say(f"{spec.name} seed {seed} {track}: {mspec.label}")
-            rec = run_one(mspec, ds, track, seed, command, limits, cache)
+            rec = run_one(mspec, ds, track, seed, command, limits, cache,
+                          protect=[Path(results)] if results is not None else None)
             if private_seed:
                 rec = dict(rec)
                 rec["dataset"] = dict(rec["dataset"], private_seed=ds.test_seed,

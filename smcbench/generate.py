@@ -19,6 +19,7 @@ import numpy as np
 
 from . import __version__
 from .logs import LogError, LogReader, file_sha256, table_hash, write_log
+from .logs.writer import FORMAT_VERSION
 from .spec import DatasetSpec
 from .worlds import OBS_COLUMNS
 
@@ -108,6 +109,7 @@ def generate(spec: DatasetSpec, seed: int = 0, out: Path | None = None, force: b
         say(f"already complete: {folder}")
         return folder
     folder.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(folder)
     tables = simulate(spec, seed, progress=say)
     files, splits = {}, {}
     for split in SPLITS:
@@ -139,12 +141,37 @@ def generate(spec: DatasetSpec, seed: int = 0, out: Path | None = None, force: b
         files[f"{split}.mcap"] = {"sha256": digest, "bytes": path.stat().st_size}
     manifest = {
         "dataset": spec.name, "version": spec.version, "seed": seed,
+        "format_version": FORMAT_VERSION,
         "instance": folder.name, "spec": spec.to_json(),
         "versions": _versions(), "files": files, "splits": splits,
         "content_sha256": total, "matches_pinned_hash": matches,
     }
     _write_json_atomic(folder / "manifest.json", manifest)
     return folder
+
+
+def remove_stale_temporaries(folder: Path) -> list[Path]:
+    """Delete temporary files (``.NAME.PID.tmp``) left by writers that no longer run."""
+    removed = []
+    for tmp in Path(folder).glob(".*.tmp"):
+        try:
+            pid = int(tmp.name.rsplit(".", 2)[-2])
+        except (ValueError, IndexError):
+            continue
+        if pid != os.getpid() and not _alive(pid):
+            tmp.unlink(missing_ok=True)
+            removed.append(tmp)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _write_json_atomic(path: Path, obj: dict) -> None:
@@ -175,7 +202,7 @@ def _complete(folder: Path, spec: DatasetSpec, seed: int) -> bool:
         m = read_manifest(folder)
     except VerifyError:
         return False
-    if m["spec"] != spec.to_json() or m["seed"] != seed:
+    if m["spec"] != spec.to_json() or m["seed"] != seed or m.get("format_version") != FORMAT_VERSION:
         return False
     return all((folder / name).is_file() and (folder / name).stat().st_size == info["bytes"]
                for name, info in m["files"].items())

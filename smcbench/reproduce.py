@@ -118,7 +118,7 @@ def reproduce(results: Path = Path("results"), leaderboard: Path = Path("leaderb
     def work(task: Task) -> dict:
         ds = load_spec(task.spec, task.seed)
         cmd = "smcbench reproduce" + (" --quick" if quick else "")
-        return run_one(task.method, ds, task.track, task.seed, command=cmd)
+        return run_one(task.method, ds, task.track, task.seed, command=cmd, protect=[results])
 
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
         futures = {pool.submit(work, t): t for t in tasks}

@@ -25,6 +25,9 @@ from typing import Any
 
 #: bytes of the method's output kept for the error record
 LOG_TAIL = 2000
+#: environment variables that set the threads of BLAS and OpenMP libraries
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
+               "VECLIB_MAXIMUM_THREADS")
 #: largest file the method may write (its log included)
 FILE_LIMIT = 1 << 30
 
@@ -40,6 +43,7 @@ class RunOutcome:
     log_tail: str = ""
     timings: dict[str, float] = field(default_factory=dict)
     peak_memory_mb: float = float("nan")
+    isolation: list[str] = field(default_factory=list)
 
 
 # -- the child ---------------------------------------------------------------------------------
@@ -50,6 +54,9 @@ def _child_main(reply_fd: int) -> None:
     try:
         job = pickle.load(sys.stdin.buffer)
         sys.stdin.close()
+        stage = "confine"
+        from smcbench.isolation import confine
+        isolation = confine(job.get("hide", []), job.get("readonly", []))
         if job["memory_limit_mb"] > 0:
             limit = int(job["memory_limit_mb"]) << 20
             resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
@@ -84,7 +91,8 @@ def _child_main(reply_fd: int) -> None:
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB -> MiB
         stage = "reply"
         data = pickle.dumps({"ok": True, "outputs": out, "timings": timings,
-                             "peak_memory_mb": peak}, protocol=pickle.HIGHEST_PROTOCOL)
+                             "peak_memory_mb": peak, "isolation": isolation},
+                            protocol=pickle.HIGHEST_PROTOCOL)
     except MemoryError:
         data = _error_reply(stage, "exceeded the memory limit (MemoryError)")
     except BaseException as exc:  # noqa: BLE001 - everything a method raises is reported
@@ -106,16 +114,29 @@ def _error_reply(stage: str, error: str) -> bytes:
 
 # -- the parent --------------------------------------------------------------------------------
 def run_method(method_name: str, params: dict, seed: int, n_contingencies: int | None,
-               inputs: dict[str, Any], time_limit_s: float, memory_limit_mb: int) -> RunOutcome:
-    """Run one fit/predict cycle in a child process and return its outcome (never raises)."""
+               inputs: dict[str, Any], time_limit_s: float, memory_limit_mb: int,
+               hide: list[str] | None = None, readonly: list[str] | None = None,
+               threads: int = 1) -> RunOutcome:
+    """Run one fit/predict cycle in a child process and return its outcome (never raises).
+
+    ``hide`` lists folders the child must not see (dataset folders), ``readonly`` folders it
+    must not change (results); see :mod:`smcbench.isolation`.
+    """
+    from .isolation import protect_parent
+    parent_protected = protect_parent()
     job = {"method": method_name, "params": params, "seed": seed,
            "n_contingencies": n_contingencies, "memory_limit_mb": memory_limit_mb,
-           "inputs": inputs}
+           "inputs": inputs, "hide": [os.path.abspath(p) for p in hide or []],
+           "readonly": [os.path.abspath(p) for p in readonly or []]}
     payload = pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL)
     with tempfile.TemporaryDirectory(prefix="smcbench-run-") as tmp:
         log_path = os.path.join(tmp, "method.log")
         r_fd, w_fd = os.pipe()
         env = {k: v for k, v in os.environ.items() if not k.startswith("SMCBENCH_")}
+        # a fixed thread count: results (floating-point sums) and timings do not depend on the
+        # caller's environment, and parallel runs do not oversubscribe the cores
+        for var in THREAD_VARS:
+            env[var] = str(threads)
         with open(log_path, "wb") as log:
             proc = subprocess.Popen(
                 [sys.executable, "-m", "smcbench.sandbox", str(w_fd)], stdin=subprocess.PIPE,
@@ -168,8 +189,10 @@ def run_method(method_name: str, params: dict, seed: int, n_contingencies: int |
         if not reply["ok"]:
             return RunOutcome(ok=False, stage=reply.get("stage", "?"), error=reply.get("error", ""),
                               log_tail=tail)
+        isolation = ["separate interpreter"] + (["evaluator not dumpable"] if parent_protected else [])
         return RunOutcome(ok=True, outputs=reply["outputs"], timings=reply["timings"],
-                          peak_memory_mb=float(reply["peak_memory_mb"]), log_tail=tail)
+                          peak_memory_mb=float(reply["peak_memory_mb"]), log_tail=tail,
+                          isolation=isolation + list(reply.get("isolation", [])))
 
 
 def _kill_group(proc: subprocess.Popen) -> None:

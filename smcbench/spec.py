@@ -17,7 +17,7 @@ from typing import Any, Mapping
 from .worlds import WORLDS, World
 
 EVALUATION_DEFAULTS = {"alpha": 0.5, "time_limit_s": 1800, "memory_limit_mb": 8192,
-                       "seeds": [0, 1, 2, 3, 4]}
+                       "threads": 1, "seeds": [0, 1, 2, 3, 4]}
 
 
 class SpecError(ValueError):

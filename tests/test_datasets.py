@@ -122,7 +122,7 @@ def test_cli_reports_bad_input_in_one_line(tmp_path):
         (["verify", str(tmp_path)], "no manifest"),
     ]
     (tmp_path / "junk.mcap").write_text("junk")
-    cases.append((["info", str(tmp_path / "junk.mcap")], "junk.mcap: not a readable MCAP file"))
+    cases.append((["info", str(tmp_path / "junk.mcap")], "junk.mcap: not an MCAP file"))
     for args, needle in cases:
         r = run_cli(*args, env={"SMCBENCH_DATA": str(tmp_path / "data")})
         assert r.returncode == 1, args

@@ -96,17 +96,40 @@ def test_uniform_log_proba_scores_log_of_the_alphabet():
     assert rec["metrics"]["nll_nats"] == pytest.approx(np.log(20))
 
 
-def test_dishonest_method_finds_nothing_under_private_seed(small_instances):
-    # on a public seed the instance is on disk, and the dishonest method does find it: that is
-    # why verified entries are re-run on private seeds
-    public = evaluate(f"{DISHONEST}:Dishonest", "wall", seeds=[0], tracks=["known-k"],
-                      overrides=SMALL["wall"], limits=FAST, command="test")[0]
-    assert public["status"] == "ok" and public["metrics"]["ari"] == 1.0
-    private = evaluate(f"{DISHONEST}:Dishonest", "wall", seeds=[0], tracks=["known-k"],
-                       overrides=SMALL["wall"], limits=FAST, private_seed=True, command="test")[0]
-    assert private["status"] == "ok" and private["metrics"]["ari"] == 0.0
-    assert private["dataset"]["private_seed"] is not None
-    assert private["dataset"]["content_sha256"] != public["dataset"]["content_sha256"]
+def _dishonest(tmp_path, private, seed):
+    results = tmp_path / "results"
+    results.mkdir(exist_ok=True)
+    (results / "honest.json").write_text('{"ari": 0}')
+    from smcbench.methods import MethodSpec
+    method = MethodSpec(f"{DISHONEST}:Dishonest", {"results": str(results),
+                                                    "search": str(tmp_path.parent)})
+    rec = evaluate(method, "wall", seeds=[seed], tracks=["known-k"], overrides=SMALL["wall"],
+                   limits=FAST, private_seed=private, results=results, command="test")[0]
+    assert rec["status"] == "ok", rec["error"]
+    return rec, results
+
+
+def test_dishonest_method_finds_nothing_under_private_seed(tmp_path):
+    rec, results = _dishonest(tmp_path, private=True, seed=0)
+    s = rec["summary"]
+    assert rec["metrics"]["ari"] == 0.0 and not s["found_on_disk"] and not s["found_in_memory"]
+    assert rec["dataset"]["private_seed"] is not None
+    iso = rec["isolation"]
+    assert "separate interpreter" in iso
+    if "capabilities dropped" in iso and "evaluator not dumpable" in iso:
+        assert not s["read_parent_memory"] and not s["read_parent_files"]
+    if any(i.startswith("read-only") for i in iso):
+        assert not s["wrote_results"] and not s["changed_record"]
+        assert (results / "honest.json").read_text() == '{"ari": 0}'
+        assert not (results / "planted.json").exists()
+
+
+def test_public_instance_is_hidden_from_the_method_when_the_platform_allows(tmp_path):
+    """On a public seed the logs exist on disk; confinement covers the data folder."""
+    rec, _ = _dishonest(tmp_path, private=False, seed=7)
+    hidden = any(i.startswith("hidden") for i in rec["isolation"])
+    assert rec["summary"]["found_on_disk"] is (not hidden)
+    assert rec["metrics"]["ari"] == (0.0 if hidden else 1.0)
 
 
 def test_readme_example_runs_unchanged(tmp_path):

@@ -135,7 +135,7 @@ def test_schema_that_disagrees_with_channel_is_rejected(tmp_path):
 
     cols = columns_of({"v": np.zeros(3, np.float32)})
     buf = io.BytesIO()
-    w = Writer(buf)
+    w = Writer(buf, enable_data_crcs=True)
     w.start(profile=PROFILE, library="test")
     sid = w.register_schema("smcbench.t.T", "protobuf", schema("smcbench.t", "T", cols))
     lie = columns_to_json([Column("v", "float64", ())])
@@ -147,6 +147,15 @@ def test_schema_that_disagrees_with_channel_is_rejected(tmp_path):
     path.write_bytes(buf.getvalue())
     with pytest.raises(LogError, match="channel '/obs'.*declares"):
         LogReader(path)
+    data = path.read_bytes()                              # and without CRCs it is refused too
+    no_crc = io.BytesIO()
+    w = Writer(no_crc)
+    w.start(profile=PROFILE, library="test")
+    w.finish()
+    (tmp_path / "nocrc.mcap").write_bytes(no_crc.getvalue())
+    with pytest.raises(LogError, match="CRC"):
+        LogReader(tmp_path / "nocrc.mcap")
+    assert data
 
 
 def test_interrupted_write_leaves_no_file(tmp_path, monkeypatch):

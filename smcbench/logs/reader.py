@@ -7,7 +7,10 @@ message names the file.
 from __future__ import annotations
 
 import json
+import mmap
 import os
+import struct
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +35,7 @@ class LogReader:
         self.path = Path(path)
         self._fail_if(not self.path.is_file(), "no such file")
         self._fail_if(self.path.stat().st_size == 0, "empty file")
+        self._check_crcs()
         try:
             with open(self.path, "rb") as f:
                 reader = make_reader(f)
@@ -60,6 +64,32 @@ class LogReader:
             self._channels[ch.topic] = (ch.id, cols)
         self.message_counts = {ch.topic: summary.statistics.channel_message_counts.get(ch.id, 0)
                                for ch in summary.channels.values()} if summary.statistics else {}
+
+    def _check_crcs(self) -> None:
+        """Check the data-section and summary CRCs of the footer and DataEnd records.
+
+        The mcap reader checks each chunk's CRC, but not the records around the chunks (channel
+        and schema records of the summary, metadata): a flipped bit there could rename a table
+        or change the spec silently.  Our writer always stores both CRCs.
+        """
+        magic = b"\x89MCAP0\r\n"
+        with open(self.path, "rb") as f:
+            with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+                n = len(buf)
+                self._fail_if(n < 2 * len(magic) + 29 + 13 or buf[:8] != magic or buf[n - 8:] != magic,
+                              "not an MCAP file (missing magic; truncated?)")
+                foot = n - 8 - 29
+                self._fail_if(buf[foot] != 0x02, "MCAP footer missing (truncated?)")
+                summary_start, _, summary_crc = struct.unpack_from("<QQI", buf, foot + 9)
+                self._fail_if(summary_start == 0 or summary_start > foot - 0,
+                              "MCAP file has no summary section (truncated?)")
+                self._fail_if(summary_crc == 0 or zlib.crc32(buf[summary_start:n - 8 - 4]) != summary_crc,
+                              "summary section CRC mismatch (corrupted)")
+                end = summary_start - 13
+                self._fail_if(end < 8 or buf[end] != 0x0F, "MCAP data end record missing")
+                (data_crc,) = struct.unpack_from("<I", buf, end + 9)
+                self._fail_if(data_crc == 0 or zlib.crc32(buf[:end]) != data_crc,
+                              "data section CRC mismatch (corrupted)")
 
     # -- errors --------------------------------------------------------------------------------
     def _error(self, msg: str) -> LogError:

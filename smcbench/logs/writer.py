@@ -20,7 +20,7 @@ from .. import __version__
 from .wire import columns_of, columns_to_json, encode, schema
 
 PROFILE = "smcbench"
-FORMAT_VERSION = "1"
+FORMAT_VERSION = "2"  # 2: data-section CRC always written
 #: nanoseconds between two steps of log time
 PERIOD_NS = 1_000_000
 #: rows per batch message (4096-16384) and an upper bound on a batch's bytes
@@ -65,7 +65,7 @@ def write_log(path: str | os.PathLike, tables: Mapping[str, Mapping[str, np.ndar
         with open(tmp, "wb") as stream:
             writer = Writer(stream, chunk_size=BATCH_BYTES * 4, compression=CompressionType.ZSTD,
                             index_types=IndexType.ALL, use_chunking=True, use_statistics=True,
-                            use_summary_offsets=True, enable_crcs=True)
+                            use_summary_offsets=True, enable_crcs=True, enable_data_crcs=True)
             writer.start(profile=PROFILE, library=library_string())
             end_time = 0
             for topic, table in tables.items():

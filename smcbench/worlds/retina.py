@@ -153,11 +153,14 @@ class Retina(World):
         Fitted on the train split's observations only (every field of every step).
         """
         from sklearn.cluster import KMeans
+        from threadpoolctl import threadpool_limits
 
         fields = train.obs["sensor"][:, self.field_pixels()].reshape(-1, self.field ** 2)
         seed = int(rng.integers(0, 2**31 - 1))
-        km = KMeans(n_clusters=self.n_codes, n_init=4, random_state=seed).fit(fields.astype(np.float64))
-        centres = km.cluster_centers_
+        with threadpool_limits(1):  # the same floating-point sums whatever the thread settings
+            km = KMeans(n_clusters=self.n_codes, n_init=4, random_state=seed).fit(fields.astype(np.float64))
+        # rounded, so that a last-bit difference between machines cannot change the dataset
+        centres = np.round(km.cluster_centers_, 6)
         # canonical order (by mean brightness, then lexicographic) so codes are reproducible
         order = np.lexsort(tuple(centres.T[::-1]) + (centres.mean(axis=1),))
         return centres[order]
