@@ -5,17 +5,7 @@ import numpy as np
 
 from smcbench import partition
 
-try:
-    from ._pipeline import Pipeline
-except ImportError:  # loaded by path (baselines/spectral.py:Spectral)
-    import importlib.util as _u
-    import sys as _s
-    from pathlib import Path as _P
-    _spec = _u.spec_from_file_location("_smcbench_baselines_pipeline", _P(__file__).with_name("_pipeline.py"))
-    _mod = _u.module_from_spec(_spec)
-    _s.modules[_spec.name] = _mod
-    _spec.loader.exec_module(_mod)
-    Pipeline = _mod.Pipeline
+from ._pipeline import Pipeline
 
 
 

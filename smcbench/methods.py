@@ -57,6 +57,30 @@ def entry_points() -> dict[str, str]:
     return {ep.name: ep.value for ep in group}
 
 
+def _import_file(path: Path, name: str):
+    """Import a method's file; inside a package folder (with ``__init__.py``) as a submodule
+    of it, so that its relative imports (``from ._pipeline import ...``) work."""
+    path = path.resolve()
+    if not path.is_file():
+        raise MethodError(f"method {name!r}: no such file {path.name}")
+    tag = f"smcbench_user_{hashlib.sha256(str(path.parent).encode()).hexdigest()[:12]}"
+    init = path.parent / "__init__.py"
+    if init.is_file():
+        if tag not in sys.modules:
+            spec = importlib.util.spec_from_file_location(tag, init,
+                                                          submodule_search_locations=[str(path.parent)])
+            pkg = importlib.util.module_from_spec(spec)
+            sys.modules[tag] = pkg
+            spec.loader.exec_module(pkg)
+        return importlib.import_module(f"{tag}.{path.stem}")
+    mod_name = f"{tag}_{path.stem}"
+    spec = importlib.util.spec_from_file_location(mod_name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[mod_name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
 def resolve_class(name: str) -> type:
     """Import the class a method name points to; :class:`MethodError` if it cannot."""
     target = name
@@ -70,14 +94,7 @@ def resolve_class(name: str) -> type:
     where, _, cls_name = target.rpartition(":")
     try:
         if where.endswith(".py"):
-            path = Path(where).resolve()
-            if not path.is_file():
-                raise MethodError(f"method {name!r}: no such file {where}")
-            mod_name = f"smcbench_user_{hashlib.sha256(str(path).encode()).hexdigest()[:12]}"
-            spec = importlib.util.spec_from_file_location(mod_name, path)
-            module = importlib.util.module_from_spec(spec)
-            sys.modules[mod_name] = module
-            spec.loader.exec_module(module)
+            module = _import_file(Path(where), name)
         else:
             module = importlib.import_module(where)
     except MethodError:
