@@ -70,10 +70,21 @@ def wall_features(world, motor: np.ndarray, sensor: np.ndarray | None = None):
     return ctx, outcome
 
 
-def objects_outcome(alphabet: Mapping[str, np.ndarray], sensor: np.ndarray) -> np.ndarray:
-    """Index of each patch in the query alphabet, or len(alphabet) for a novel patch."""
-    from .worlds.objects import _lookup
-    return _lookup(alphabet["outcomes"], sensor)
+def objects_outcome(alphabet: Mapping[str, np.ndarray], sensor: np.ndarray,
+                    tolerance: float = 0.0) -> np.ndarray:
+    """Index of each patch in the query alphabet, or len(alphabet) for a novel patch.
+
+    ``tolerance`` > 0 matches the nearest alphabet patch within that Euclidean distance (noisy
+    sensors); 0 means exact identity.
+    """
+    vocab = alphabet["outcomes"]
+    if tolerance <= 0 or len(vocab) == 0:
+        from .worlds.objects import _lookup
+        return _lookup(vocab, sensor)
+    from scipy.spatial import cKDTree
+    _, idx = cKDTree(vocab.astype(np.float64)).query(sensor.astype(np.float64),
+                                                     distance_upper_bound=tolerance)
+    return np.minimum(idx, len(vocab)).astype(np.int64)
 
 
 def implied_log_proba(world, train_obs, train_labels, test_labels, queries, answers,
@@ -89,7 +100,7 @@ def implied_log_proba(world, train_obs, train_labels, test_labels, queries, answ
         small = np.abs(train_obs.command[j]).max(axis=1) <= world.query_max_step
         i, j = i[small], j[small]
         t_group = np.asarray(train_labels)[i]
-        t_out = objects_outcome(queries.alphabet, train_obs.sensor[j])
+        t_out = objects_outcome(queries.alphabet, train_obs.sensor[j], world.outcome_tolerance)
         t_ctx = np.zeros(len(i), np.int64)
         q_ctx = np.zeros(len(queries), np.int64)
     else:

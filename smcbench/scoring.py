@@ -15,7 +15,7 @@ from .dataset import Dataset
 from .methods import MethodError
 from .predictor import implied_log_proba, retina_log_proba
 
-REFERENCES = ("@truth", "@chance", "@marginal")
+REFERENCES = ("@truth", "@oracle", "@chance", "@marginal")
 
 
 def _fill(ds: Dataset, cache: dict) -> None:
@@ -128,6 +128,8 @@ def reference_outputs(name: str, ds: Dataset, seed: int) -> dict[str, Any]:
                "labels_test": ds.truth("test").steps[label] if label else np.zeros(n_test, np.int64)}
         if world.name == "retina":
             out["visual_field_map"] = world.visual_field_map()
+    elif name == "@oracle":
+        out = oracle_outputs(ds, seed)
     elif name == "@chance":
         rng = np.random.default_rng([seed, 0xC4A2CE])
         k = world.n_contingencies
@@ -143,3 +145,54 @@ def reference_outputs(name: str, ds: Dataset, seed: int) -> dict[str, Any]:
     out["labels_train"] = np.asarray(out["labels_train"], np.int64)
     out["labels_test"] = np.asarray(out["labels_test"], np.int64)
     return out
+
+
+def oracle_outputs(ds: Dataset, seed: int) -> dict[str, Any]:
+    """The best partition of the baselines' own discretisation, chosen with the truth.
+
+    Each state (wall: k-means cell of (sensor, motor), K = 430, as the paper's; objects: a patch
+    seen anywhere in the train split, matched exactly or, with a noisy sensor, to the nearest
+    train reading within the world's ``outcome_tolerance``) takes the majority truth label of its
+    train steps; a reading that matches no state is background.  It bounds what a method built on
+    that discretisation can reach, and so shows how much room a dataset leaves.
+    """
+    from threadpoolctl import threadpool_limits
+
+    from . import graph
+    world = ds.world
+    train, test = ds.observations("train"), ds.observations("test")
+    t_train = ds.truth("train").steps
+    if world.name == "retina":
+        return {"labels_train": np.zeros(len(train), np.int64),
+                "labels_test": np.zeros(len(test), np.int64),
+                "visual_field_map": world.visual_field_map()}
+    with threadpool_limits(1):
+        if world.name == "wall":
+            model = graph.KMeansStates(430, seed=seed).fit(graph.sensorimotor_features(train))
+            s_train = model.states_
+            s_test = model.transform(graph.sensorimotor_features(test))
+            label, n_states = t_train["wall"], 430
+        else:
+            ref = train.sensor
+            s_train, s_test = (_nearest_state(ref, o.sensor, world.outcome_tolerance) for o in (train, test))
+            label, n_states = t_train["patch"], len(ref)
+    ok = (s_train >= 0) & (label >= 0)
+    k = int(label.max()) + 1
+    votes = np.bincount(s_train[ok] * k + label[ok], minlength=n_states * k).reshape(n_states, k)
+    best = votes.argmax(axis=1)
+    return {"labels_train": np.where(s_train >= 0, best[np.maximum(s_train, 0)], 0).astype(np.int64),
+            "labels_test": np.where(s_test >= 0, best[np.maximum(s_test, 0)], 0).astype(np.int64)}
+
+
+def _nearest_state(reference: np.ndarray, sensor: np.ndarray, tolerance: float) -> np.ndarray:
+    """Index of the matching reference patch (exact, or nearest within ``tolerance``), else -1."""
+    if tolerance <= 0:
+        from .graph import PatchStates
+        ps = PatchStates().fit(reference)
+        # PatchStates sorts its vocabulary; map back to reference rows
+        return ps.transform(sensor)
+    from scipy.spatial import cKDTree
+    dist, idx = cKDTree(reference.astype(np.float64)).query(sensor.astype(np.float64),
+                                                            distance_upper_bound=tolerance)
+    return np.where(np.isfinite(dist), idx, -1).astype(np.int64)
+

@@ -145,3 +145,16 @@ def test_files_and_metrics_do_not_depend_on_hash_seed_or_threads(tmp_path):
     for name in ("train.mcap", "test.mcap"):
         assert (a / name).read_bytes() == (b / name).read_bytes()
     assert outs[0] == outs[1]
+
+
+def test_concurrent_evaluate_processes_share_one_results_folder(tmp_path):
+    sets = sum((["--set", f"{k}={v}"] for k, v in SMALL["wall"].items()), [])
+    cmds = [[sys.executable, "-m", "smcbench.cli", "evaluate", "--method", m, "--dataset", "wall",
+             "--seeds", "0-2", "--quiet", "--results", str(tmp_path / "res"), *sets]
+            for m in ("@chance", "@truth", "@marginal")]
+    procs = [subprocess.Popen(c, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                              env=dict(os.environ, SMCBENCH_DATA=str(tmp_path / "data"))) for c in cmds]
+    for p in procs:
+        assert p.wait() == 0, p.stderr.read()
+    recs = list(iter_records(tmp_path / "res"))
+    assert len(recs) == 3 * 3 * 2 and not list(tmp_path.rglob(".*.tmp"))

@@ -169,3 +169,23 @@ def test_parameters_are_validated_by_name():
         Wall.from_params({"p_env": 2.0})
     with pytest.raises(ValueError, match="'kind'"):
         Retina.from_params({"kind": "stripes"})
+
+
+def test_objects_local_walk_moves_by_small_steps_inside_the_grid():
+    w = Objects.from_params(dict(SMALL["objects"], max_step=3))
+    _, r = _roll(w)
+    first = r.obs["t"] == 0
+    assert np.abs(r.obs["command"][~first]).max() <= 3 and (r.obs["command"][first] == 0).all()
+    assert r.obs["motor"].min() >= 0 and r.obs["motor"].max() <= w.side - 1
+    np.testing.assert_array_equal(r.obs["command"][~first],
+                                  np.diff(r.obs["motor"], axis=0)[~first[1:]])
+
+
+def test_objects_noise_is_added_to_the_clean_reading():
+    w = Objects.from_params(dict(SMALL["objects"], noise_sd=0.01, outcome_tolerance=0.1))
+    _, r = _roll(w)
+    diff = r.obs["sensor"] - r.truth["clean_sensor"]
+    assert abs(diff.std() - 0.01) < 0.001 and abs(diff.mean()) < 0.001
+    clean = Objects.from_params(SMALL["objects"])
+    _, c = _roll(clean)
+    np.testing.assert_array_equal(c.obs["sensor"], r.truth["clean_sensor"])

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from .base import QuerySet, Rollout, World
-from .policies import Tour
+from .policies import LocalWalk, Tour
 
 
 @dataclass(frozen=True)
@@ -40,6 +40,12 @@ class Objects(World):
     query_max_step: int = 3
     #: a train patch enters the outcome alphabet if it recurs in this fraction of train scenes
     vocabulary_min_scenes: float = 0.5
+    #: the largest displacement of one motor command; 0 = jump anywhere (visit every position)
+    max_step: int = 0
+    #: standard deviation of Gaussian noise added to every sensor reading
+    noise_sd: float = 0.0
+    #: a reading matches an outcome patch within this Euclidean distance (0 = exact identity)
+    outcome_tolerance: float = 0.0
 
     def validate(self) -> None:
         s, o = self.grid, self.object_size
@@ -56,6 +62,9 @@ class Objects(World):
             ("n_queries", self.n_queries >= 1),
             ("query_max_step", self.query_max_step >= 1),
             ("vocabulary_min_scenes", 0 < self.vocabulary_min_scenes <= 1),
+            ("max_step", 0 <= self.max_step < self.grid),
+            ("noise_sd", self.noise_sd >= 0),
+            ("outcome_tolerance", self.outcome_tolerance >= 0),
         ]
         for key, ok in checks:
             if not ok:
@@ -125,12 +134,17 @@ class Objects(World):
         n_scenes = self.split_size(split)
         scene = self.scenes(setup, n_scenes, rng)
         n_pos = self.side * self.side
-        order = Tour().trajectory(n_scenes, n_pos, rng)
-        if split != "train":
-            order = order[:, : max(2, int(round(self.test_coverage * n_pos)))]
+        n_steps = n_pos if split == "train" else max(2, int(round(self.test_coverage * n_pos)))
+        if self.max_step > 0:
+            order = LocalWalk(self.max_step).trajectory(n_scenes, n_steps, self.side, rng)
+        else:
+            order = Tour().trajectory(n_scenes, n_pos, rng)[:, :n_steps]
         n_per = order.shape[1]
         rows = np.arange(n_scenes)[:, None]
-        sensor = self.patches(scene["values"])[rows, order].reshape(-1, self.sensor_size ** 2)
+        clean = self.patches(scene["values"])[rows, order].reshape(-1, self.sensor_size ** 2)
+        sensor = clean
+        if self.noise_sd > 0:
+            sensor = (clean + rng.normal(0.0, self.noise_sd, clean.shape)).astype(np.float32)
         elements = self.patches(scene["owner"])[rows, order].reshape(-1, self.sensor_size ** 2)
         xy = np.stack([order % self.side, order // self.side], axis=-1).astype(np.float64)
         command = np.diff(xy, axis=1, prepend=xy[:, :1])
@@ -151,6 +165,8 @@ class Objects(World):
             # the object under the whole patch (0 = background), -1 where the patch straddles
             "patch": np.where(pure, elements[:, 0].astype(np.int64), -1),
         }
+        if self.noise_sd > 0:
+            truth["clean_sensor"] = clean
         episode_truth = {"positions": scene["positions"].reshape(n_scenes, -1).astype(np.int64),
                          "background": scene["background"],
                          "grid": scene["values"].reshape(n_scenes, -1),
@@ -161,9 +177,11 @@ class Objects(World):
         """Train patches that recur in at least ``vocabulary_min_scenes`` of the train scenes.
 
         Computed from observations only (patch values and episode ids), so methods could derive
-        it themselves; in practice these are the objects' inner patches.
+        it themselves; in practice these are the objects' inner patches.  With sensor noise the
+        simulator's noiseless readings are used, and the alphabet holds the clean patches.
         """
-        sensor, episode = train.obs["sensor"], train.obs["episode"]
+        sensor = train.truth.get("clean_sensor", train.obs["sensor"])
+        episode = train.obs["episode"]
         uniq, inverse = np.unique(_rows_as_void(sensor), return_inverse=True)
         pairs = np.unique(inverse.astype(np.int64) * (episode.max() + 1) + episode)
         n_scenes = np.bincount(pairs // (episode.max() + 1), minlength=len(uniq))

@@ -51,6 +51,26 @@ class Tour:
 
 
 @dataclass(frozen=True)
+class LocalWalk:
+    """A random walk on a grid by steps of at most ``max_step`` in each axis, reflected at the edges.
+
+    A real agent cannot jump anywhere: consecutive readings then overlap, and a scene is seen
+    only along the walk.
+    """
+
+    max_step: int = 3
+
+    def trajectory(self, n_episodes: int, n_steps: int, side: int,
+                   rng: np.random.Generator) -> np.ndarray:
+        """Return position indices (y * side + x) of shape (n_episodes, n_steps)."""
+        start = rng.integers(0, side, (n_episodes, 1, 2))
+        steps = rng.integers(-self.max_step, self.max_step + 1, (n_episodes, n_steps, 2))
+        steps[:, 0] = 0
+        xy = fold(start + np.cumsum(steps, axis=1), 0, side - 1).astype(np.int64)
+        return xy[..., 1] * side + xy[..., 0]
+
+
+@dataclass(frozen=True)
 class Saccades:
     """Random saccades: each step one of the commands that keep the camera inside, uniformly."""
 
@@ -77,4 +97,4 @@ class Saccades:
         return pos, cmd
 
 
-POLICIES = {"babbling": Babbling, "tour": Tour, "saccades": Saccades}
+POLICIES = {"babbling": Babbling, "tour": Tour, "local": LocalWalk, "saccades": Saccades}
