@@ -25,6 +25,9 @@ REQUIRED_METRICS = {
     "retina": ("visual_field_accuracy", "env_predictability_bits", "nll_nats", "bits_gained"),
 }
 BASELINE_ORDER = ("spectral", "markov", "modularity")
+#: datasets of the headline table: the paper's three worlds, the noise control, the challenges
+HEADLINE = ("wall", "objects", "retina", "retina-noise", "wall-lowdata", "objects-local",
+            "objects-noisy")
 
 
 class LeaderboardError(ValueError):
@@ -156,7 +159,7 @@ def _dataset_order(name: str):
     m = re.fullmatch(r"wall-sweep-([0-9.]+)", name)
     if m:
         return (2, float(m.group(1)), name)
-    order = {"wall": 0, "objects": 1, "retina": 2, "retina-noise": 3}
+    order = {n: i for i, n in enumerate(HEADLINE)}
     return (0 if name in order else 1, order.get(name, 99), name)
 
 
@@ -240,8 +243,7 @@ def render(records: list[dict]) -> str:
 
 def headline(records: list[dict]) -> list[str]:
     """Known-k ARI (retina: visual-field accuracy) per dataset and method: the README table."""
-    names = [n for n in ("wall", "objects", "retina", "retina-noise")
-             if any(r["dataset"]["name"] == n for r in records)]
+    names = [n for n in HEADLINE if any(r["dataset"]["name"] == n for r in records)]
     by = defaultdict(list)
     for r in records:
         if r["track"] == "known-k" and r["status"] == "ok" and r["dataset"]["name"] in names:

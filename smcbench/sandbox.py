@@ -88,7 +88,7 @@ def _child_main(reply_fd: int) -> None:
         summary = getattr(method, "summary_", None)
         if isinstance(summary, dict):
             out["summary"] = summary
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB -> MiB
+        peak = _peak_memory_mb()
         stage = "reply"
         data = pickle.dumps({"ok": True, "outputs": out, "timings": timings,
                              "peak_memory_mb": peak, "isolation": isolation},
@@ -106,6 +106,22 @@ def _child_main(reply_fd: int) -> None:
     except Exception:
         pass
     os._exit(0)  # skip interpreter teardown: nothing a method registered runs after the reply
+
+
+def _peak_memory_mb() -> float:
+    """This process's own peak resident memory (MiB).
+
+    ``VmHWM`` belongs to the address space, which ``exec`` makes anew; ``ru_maxrss`` would
+    report the evaluator's peak, which Linux carries over fork and exec.
+    """
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def _error_reply(stage: str, error: str) -> bytes:

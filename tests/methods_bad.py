@@ -140,3 +140,9 @@ class FailsOnOddSeeds(_Base):
         if self.seed % 2:
             raise RuntimeError("odd seed")
         return self
+
+
+class Holds400MB(_Base):
+    def fit(self, obs):
+        self.block_ = np.ones(400 * 2**20 // 8)     # 400 MiB, touched
+        return self

@@ -69,6 +69,12 @@ def test_forking_and_printing_methods_do_not_hold_up_the_evaluator():
     assert rec["status"] == "ok"
 
 
+def test_peak_memory_is_the_methods_own():
+    big, small = _one("Holds400MB"), _one("Good")
+    assert big["timing"]["peak_memory_mb"] > 400
+    assert small["timing"]["peak_memory_mb"] < 400     # not the evaluator's inherited peak
+
+
 def test_a_crash_does_not_stop_a_multi_seed_run(tmp_path):
     recs = evaluate(f"{BAD}:FailsOnOddSeeds", "wall", seeds=[0, 1, 2], tracks=["known-k"],
                     overrides=SMALL["wall"], limits=FAST, results=tmp_path, command="test")
