@@ -158,6 +158,27 @@ def test_schema_that_disagrees_with_channel_is_rejected(tmp_path):
     assert data
 
 
+def test_channel_that_claims_a_wrong_shape_is_rejected(tmp_path):
+    """Rows of 2 values declared as rows of 3: the batch lengths disagree, named by table."""
+    from smcbench.logs.wire import Column, columns_to_json, schema
+    from smcbench.logs.writer import PROFILE
+
+    arr = np.zeros((6, 2))
+    buf = io.BytesIO()
+    w = Writer(buf, enable_data_crcs=True)
+    w.start(profile=PROFILE, library="test")
+    sid = w.register_schema("smcbench.t.T", "protobuf", schema("smcbench.t", "T", columns_of({"v": arr})))
+    cid = w.register_channel("/obs", "protobuf", sid,
+                             metadata={"columns": columns_to_json([Column("v", "float64", (3,))])})
+    w.add_message(cid, log_time=0, publish_time=0, data=encode(0, [arr]))
+    w.add_metadata("smcbench", {"spec": "{}"})
+    w.finish()
+    path = tmp_path / "shape.mcap"
+    path.write_bytes(buf.getvalue())
+    with pytest.raises(LogError, match="table '/obs': column 'v' holds 96 bytes, expected 6 rows x 3"):
+        LogReader(path).table("/obs")
+
+
 def test_interrupted_write_leaves_no_file(tmp_path, monkeypatch):
     import smcbench.logs.writer as wmod
 
