@@ -10,6 +10,7 @@ does: raise, hang, allocate without bound, exit, fork, or print megabytes.
 """
 from __future__ import annotations
 
+import json
 import os
 import pickle
 import resource
@@ -25,6 +26,9 @@ from typing import Any
 
 #: bytes of the method's output kept for the error record
 LOG_TAIL = 2000
+#: the child's first lines: take the parent's import path, then run :func:`_child_main`
+CHILD_BOOT = ("import json, os, sys; sys.path[:] = json.loads(os.environ.pop('SMCBENCH_CHILD_PATH')); "
+              "from smcbench.sandbox import _child_main; _child_main(int(sys.argv[1]))")
 #: environment variables that set the threads of BLAS and OpenMP libraries
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
                "VECLIB_MAXIMUM_THREADS")
@@ -149,13 +153,16 @@ def run_method(method_name: str, params: dict, seed: int, n_contingencies: int |
         log_path = os.path.join(tmp, "method.log")
         r_fd, w_fd = os.pipe()
         env = {k: v for k, v in os.environ.items() if not k.startswith("SMCBENCH_")}
+        # the child imports exactly what this process imports (not, say, a source folder named
+        # smcbench in the working directory, which `python -m` would put first)
+        env["SMCBENCH_CHILD_PATH"] = json.dumps(sys.path)
         # a fixed thread count: results (floating-point sums) and timings do not depend on the
         # caller's environment, and parallel runs do not oversubscribe the cores
         for var in THREAD_VARS:
             env[var] = str(threads)
         with open(log_path, "wb") as log:
             proc = subprocess.Popen(
-                [sys.executable, "-m", "smcbench.sandbox", str(w_fd)], stdin=subprocess.PIPE,
+                [sys.executable, "-c", CHILD_BOOT, str(w_fd)], stdin=subprocess.PIPE,
                 stdout=log, stderr=log, pass_fds=(w_fd,), start_new_session=True, env=env,
                 cwd=os.getcwd())
         os.close(w_fd)

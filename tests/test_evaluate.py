@@ -69,6 +69,16 @@ def test_forking_and_printing_methods_do_not_hold_up_the_evaluator():
     assert rec["status"] == "ok"
 
 
+def test_child_imports_what_the_evaluator_imports(tmp_path, monkeypatch):
+    """A folder named smcbench in the working directory must not replace the installed package."""
+    decoy = tmp_path / "smcbench"
+    decoy.mkdir()
+    (decoy / "__init__.py").write_text("raise ImportError('decoy package imported')\n")
+    monkeypatch.chdir(tmp_path)
+    rec = _one("Good")
+    assert rec["status"] == "ok", rec["error"]
+
+
 def test_peak_memory_is_the_methods_own():
     big, small = _one("Holds400MB"), _one("Good")
     assert big["timing"]["peak_memory_mb"] > 400
