@@ -11,8 +11,8 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .generate import generate, instance_dir, read_manifest, simulate
-from .logs import LogReader
+from .generate import content_sha256, generate, instance_dir, read_manifest, simulate
+from .logs import LogReader, table_hash
 from .spec import DatasetSpec, SpecError, resolve
 from .tasks import Observations, Queries, Truth
 
@@ -121,8 +121,6 @@ def in_memory(spec: DatasetSpec, seed: int, test_seed: int | None = None) -> Dat
 
     def source(split: str, topic: str):
         return tables[split].get(topic)
-    from .generate import content_sha256
-    from .logs import table_hash
     manifest = {"content_sha256": content_sha256({s: table_hash(t) for s, t in tables.items()}),
                 "seed": seed, "spec": spec.to_json()}
     return Dataset(spec, seed, source, manifest=manifest, test_seed=test_seed)

@@ -20,14 +20,12 @@ from __future__ import annotations
 import datetime as _dt
 import shlex
 import sys
-from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 from scipy.special import logsumexp
 
-from . import __version__
 from .dataset import Dataset, in_memory
 from .methods import MethodSpec, code_hash, code_location, resolve_class, scorer_hash
 from .scoring import REFERENCES, _fill, reference_outputs, score
@@ -126,13 +124,9 @@ def check_summary(summary: Any) -> dict[str, Any]:
 
 # -- runs --------------------------------------------------------------------------------------
 def _versions() -> dict[str, str]:
-    out = {"smcbench": __version__, "python": sys.version.split()[0]}
-    for pkg in ("numpy", "scipy", "scikit-learn", "mcap", "igraph", "networkx", "pandas"):
-        try:
-            out[pkg] = importlib_metadata.version(pkg)
-        except importlib_metadata.PackageNotFoundError:
-            pass
-    return out
+    from .generate import package_versions
+    out = package_versions(("numpy", "scipy", "scikit-learn", "mcap", "igraph", "networkx", "pandas"))
+    return {"smcbench": out.pop("smcbench"), "python": sys.version.split()[0], **out}
 
 
 def _dataset_block(ds: Dataset) -> dict[str, Any]:

@@ -79,13 +79,15 @@ def simulate(spec: DatasetSpec, seed: int, test_seed: int | None = None,
     return out
 
 
-def _versions() -> dict[str, str]:
+def package_versions(packages: tuple[str, ...], absent: str | None = None) -> dict[str, str]:
+    """smcbench's version and those of ``packages`` (missing ones as ``absent``, or left out)."""
     out = {"smcbench": __version__}
-    for pkg in ("mcap", "zstandard", "numpy", "protobuf", "scikit-learn"):
+    for pkg in packages:
         try:
             out[pkg] = importlib_metadata.version(pkg)
         except importlib_metadata.PackageNotFoundError:
-            out[pkg] = "absent"
+            if absent is not None:
+                out[pkg] = absent
     return out
 
 
@@ -143,7 +145,8 @@ def generate(spec: DatasetSpec, seed: int = 0, out: Path | None = None, force: b
         "dataset": spec.name, "version": spec.version, "seed": seed,
         "format_version": FORMAT_VERSION,
         "instance": folder.name, "spec": spec.to_json(),
-        "versions": _versions(), "files": files, "splits": splits,
+        "versions": package_versions(("mcap", "zstandard", "numpy", "protobuf", "scikit-learn"),
+                                     absent="absent"), "files": files, "splits": splits,
         "content_sha256": total, "matches_pinned_hash": matches,
     }
     _write_json_atomic(folder / "manifest.json", manifest)

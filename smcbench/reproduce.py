@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Callable
 
 from .evaluate import REFERENCES, TRACKS, load_spec, run_one
-from .generate import generate, instance_dir
+from .generate import generate, instance_dir, read_manifest
 from .leaderboard import write_leaderboard
 from .methods import MethodSpec, code_hash, resolve_class, scorer_hash
 from .records import RecordError, read_record, record_path, write_record
@@ -53,7 +53,6 @@ def _quick_specs() -> list[DatasetSpec]:
         world = resolve(name).world
         over = dict(QUICK[world])
         if name.startswith("wall-sweep-"):
-            over.pop("p_env")
             over["p_env"] = resolve(name).params["p_env"]
         out.append(resolve(name, over))
     return out
@@ -92,8 +91,7 @@ def reproduce(results: Path = Path("results"), leaderboard: Path = Path("leaderb
     for spec in specs:
         for seed in seeds:
             folder = generate(spec, seed, out=instance_dir(spec, seed))
-            import json
-            content[(spec.name, seed)] = json.loads((folder / "manifest.json").read_text())["content_sha256"]
+            content[(spec.name, seed)] = read_manifest(folder)["content_sha256"]
     say(f"[reproduce] {len(content)} dataset instances ready ({time.perf_counter() - t0:.0f} s)")
     # 2. which runs are missing
     tasks, kept = [], 0
