@@ -53,7 +53,7 @@ class Dataset:
 
     def observations(self, split: str) -> Observations:
         obs = self._table(split, "/obs")
-        return Observations(description=self.world.description(), **obs)
+        return Observations.adopt(obs, self.world.description())
 
     def truth(self, split: str) -> Truth:
         return Truth(steps=self._table(split, "/truth"),

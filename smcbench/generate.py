@@ -13,15 +13,16 @@ import os
 import sys
 from importlib import metadata as importlib_metadata
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 
 from . import __version__
-from .logs import LogError, LogReader, file_sha256, table_hash, write_log
-from .logs.writer import FORMAT_VERSION
+from .logs import LogError, LogReader, file_sha256
+from .logs.writer import FORMAT_VERSION, LogWriter
 from .spec import DatasetSpec
 from .worlds import OBS_COLUMNS
+from .worlds.base import Rollout
 
 SPLITS = ("train", "test")
 #: topic -> protobuf message name (suffix); ``/obs`` and ``/queries*`` are what methods may see
@@ -46,36 +47,88 @@ def instance_dir(spec: DatasetSpec, seed: int, root: Path | None = None) -> Path
     return (root or data_dir()) / f"{spec.instance_name}-s{seed}"
 
 
-def simulate(spec: DatasetSpec, seed: int, test_seed: int | None = None,
-             progress: Callable[[str], None] | None = None) -> dict[str, dict[str, dict[str, np.ndarray]]]:
-    """Run the world for both splits; return split -> topic -> columns (all in memory)."""
-    say = progress or (lambda msg: None)
-    world = spec.make_world()
+def _streams(seed: int, test_seed: int | None):
     world_ss, train_ss, test_ss = np.random.SeedSequence(seed).spawn(3)
     if test_seed is not None:
         test_ss = np.random.SeedSequence([test_seed, 0x5EC12E7])  # private stream
     test_roll_ss, query_ss = test_ss.spawn(2)
-    setup = world.setup(np.random.default_rng(world_ss))
-    say("simulating train split")
-    train = world.rollout(setup, "train", np.random.default_rng(train_ss))
-    say("simulating test split")
-    test = world.rollout(setup, "test", np.random.default_rng(test_roll_ss))
-    say("drawing prediction queries")
-    qs = world.queries(setup, train, test, np.random.default_rng(query_ss))
-    static = world.static_truth()
-    out = {}
-    for split, roll in (("train", train), ("test", test)):
+    return world_ss, train_ss, test_roll_ss, query_ss
+
+
+def _split_blocks(world, setup, split: str, rng: np.random.Generator,
+                  kept: list[Rollout] | None) -> Iterator[dict[str, dict[str, np.ndarray]]]:
+    """Topic -> columns per block of one split; keeps in ``kept`` what the queries will read."""
+    needs = None if world.query_needs is None else world.query_needs.get(split, ())
+    for roll in world.rollout_batches(setup, split, rng):
         tables = {"/obs": {c: roll.obs[c] for c in OBS_COLUMNS}, "/truth": roll.truth}
         if roll.episode_truth:
             tables["/truth/episodes"] = roll.episode_truth
-        if static:
-            tables["/truth/static"] = static
-        out[split] = tables
-    out["test"]["/queries"] = {c: qs.inputs[c] for c in QUERY_COLUMNS}
+        yield tables
+        if kept is None:
+            continue
+        if needs is None:
+            kept.append(roll)
+        else:
+            part = {"obs": {}, "truth": {}, "episode_truth": {}}
+            for item in needs:
+                where, col = item.split(".", 1)
+                part[where][col] = getattr(roll, where)[col]
+            kept.append(Rollout(obs=part["obs"], truth=part["truth"], episode_truth=part["episode_truth"]))
+
+
+def _query_tables(qs) -> dict[str, dict[str, np.ndarray]]:
+    out = {"/queries": {c: qs.inputs[c] for c in QUERY_COLUMNS}}
     alphabet = {k: v for k, v in qs.inputs.items() if k not in QUERY_COLUMNS}
     if alphabet:
-        out["test"]["/queries/alphabet"] = alphabet
-    out["test"]["/truth/answers"] = qs.answers
+        out["/queries/alphabet"] = alphabet
+    out["/truth/answers"] = qs.answers
+    return out
+
+
+def stream(spec: DatasetSpec, seed: int, sink: Callable[[str, str, dict[str, np.ndarray]], None],
+           test_seed: int | None = None, progress: Callable[[str], None] | None = None) -> None:
+    """Run the world for both splits, passing each block to ``sink(split, topic, columns)``.
+
+    Seeding: ``SeedSequence(seed)`` spawns the world's shared setup, the train split and the
+    test split (whose child streams draw the test rollout and the queries).  A split is
+    simulated block by block (:meth:`World.rollout_batches`) and only the columns its queries
+    read are kept, so a long split never sits in memory whole.
+    """
+    say = progress or (lambda msg: None)
+    world = spec.make_world()
+    world_ss, train_ss, test_roll_ss, query_ss = _streams(seed, test_seed)
+    setup = world.setup(np.random.default_rng(world_ss))
+    static = world.static_truth()
+    kept: dict[str, list[Rollout]] = {}
+    for split, ss in (("train", train_ss), ("test", test_roll_ss)):
+        say(f"simulating {split} split")
+        needs = world.query_needs
+        kept[split] = [] if needs is None or split in needs else None
+        for tables in _split_blocks(world, setup, split, np.random.default_rng(ss), kept[split]):
+            for topic, cols in tables.items():
+                sink(split, topic, cols)
+        if static:
+            sink(split, "/truth/static", static)
+    say("drawing prediction queries")
+    train = Rollout.concat(kept["train"]) if kept["train"] else None
+    test = Rollout.concat(kept["test"])
+    del kept
+    qs = world.queries(setup, train, test, np.random.default_rng(query_ss))
+    for topic, cols in _query_tables(qs).items():
+        sink("test", topic, cols)
+
+
+def simulate(spec: DatasetSpec, seed: int, test_seed: int | None = None,
+             progress: Callable[[str], None] | None = None) -> dict[str, dict[str, dict[str, np.ndarray]]]:
+    """Run the world for both splits; return split -> topic -> columns (all in memory)."""
+    parts: dict[str, dict[str, list[dict[str, np.ndarray]]]] = {s: {} for s in SPLITS}
+    stream(spec, seed, lambda split, topic, cols: parts[split].setdefault(topic, []).append(cols),
+           test_seed=test_seed, progress=progress)
+    out: dict[str, dict[str, dict[str, np.ndarray]]] = {}
+    for split, topics in parts.items():
+        out[split] = {t: (blocks[0] if len(blocks) == 1 else
+                          {c: np.concatenate([b[c] for b in blocks]) for c in blocks[0]})
+                      for t, blocks in topics.items()}
     return out
 
 
@@ -112,16 +165,36 @@ def generate(spec: DatasetSpec, seed: int = 0, out: Path | None = None, force: b
         return folder
     folder.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(folder)
-    tables = simulate(spec, seed, progress=say)
-    files, splits = {}, {}
-    for split in SPLITS:
-        t = tables[split]
-        chash = table_hash(t)
-        splits[split] = {"steps": int(len(t["/obs"]["t"])),
-                         "episodes": int(np.unique(t["/obs"]["episode"]).size),
-                         "content_sha256": chash}
-        if split == "test":
-            splits[split]["queries"] = int(len(t["/queries"]["step"]))
+    world = spec.make_world()
+    description = json.dumps(world.description(), sort_keys=True)
+    names = {topic: f"smcbench.{spec.world}.{message}" for topic, message in TOPICS.items()}
+    logs = {split: LogWriter(folder / f"{split}.mcap", names) for split in SPLITS}
+    episodes = {split: _EpisodeCounter() for split in SPLITS}
+
+    def sink(split: str, topic: str, cols: dict[str, np.ndarray]) -> None:
+        logs[split].append(topic, cols)
+        if topic == "/obs":
+            episodes[split].add(cols["episode"])
+    try:
+        stream(spec, seed, sink, progress=say)
+        files, splits = {}, {}
+        for split in SPLITS:
+            say(f"writing {split}.mcap")
+            log = logs[split]
+            n_steps = log.rows["/obs"]
+            meta = {"spec": json.dumps(spec.to_json(), sort_keys=True), "seed": str(seed),
+                    "split": split, "n_steps": str(n_steps), "description": description}
+            digest = log.close(meta)
+            path = folder / f"{split}.mcap"
+            files[f"{split}.mcap"] = {"sha256": digest, "bytes": path.stat().st_size}
+            splits[split] = {"steps": int(n_steps), "episodes": episodes[split].count,
+                             "content_sha256": LogReader(path).content_hash()}
+            if split == "test":
+                splits[split]["queries"] = int(log.rows["/queries"])
+    finally:
+        for log in logs.values():
+            if log.digest is None:
+                log.abort()
     total = content_sha256({s: splits[s]["content_sha256"] for s in SPLITS})
     expected = spec.content_sha256.get(str(seed))
     matches = None if not expected else expected == total
@@ -131,16 +204,6 @@ def generate(spec: DatasetSpec, seed: int = 0, out: Path | None = None, force: b
         print(f"smcbench: warning: dataset {spec.name!r} seed {seed}: content {total[:16]} "
               f"differs from the pinned {expected[:16]} (other numpy/CPU?); results will not "
               f"match the leaderboard's instances", file=sys.stderr)
-    for split in SPLITS:
-        say(f"writing {split}.mcap")
-        meta = {"spec": json.dumps(spec.to_json(), sort_keys=True), "seed": str(seed),
-                "split": split, "n_steps": str(splits[split]["steps"]),
-                "description": json.dumps(spec.make_world().description(), sort_keys=True),
-                "content_sha256": splits[split]["content_sha256"]}
-        names = {topic: f"smcbench.{spec.world}.{TOPICS[topic]}" for topic in tables[split]}
-        path = folder / f"{split}.mcap"
-        digest = write_log(path, tables[split], meta, names)
-        files[f"{split}.mcap"] = {"sha256": digest, "bytes": path.stat().st_size}
     manifest = {
         "dataset": spec.name, "version": spec.version, "seed": seed,
         "format_version": FORMAT_VERSION,
@@ -151,6 +214,20 @@ def generate(spec: DatasetSpec, seed: int = 0, out: Path | None = None, force: b
     }
     _write_json_atomic(folder / "manifest.json", manifest)
     return folder
+
+
+class _EpisodeCounter:
+    """Distinct episode ids of a split seen block by block (ids may repeat across blocks)."""
+
+    def __init__(self) -> None:
+        self.seen: set[int] = set()
+
+    def add(self, episode: np.ndarray) -> None:
+        self.seen.update(np.unique(episode).tolist())
+
+    @property
+    def count(self) -> int:
+        return len(self.seen)
 
 
 def remove_stale_temporaries(folder: Path) -> list[Path]:
@@ -232,12 +309,11 @@ def verify(folder: str | os.PathLike, deep: bool = True) -> dict:
             raise VerifyError(f"{path}: SHA-256 does not match the manifest")
         if deep:
             try:
-                reader = LogReader(path)
-                tables = {topic: reader.table(topic) for topic in reader.topics}
+                digest = LogReader(path).content_hash()
             except LogError as exc:
                 raise VerifyError(str(exc)) from None
             split = name.removesuffix(".mcap")
-            if table_hash(tables) != manifest["splits"][split]["content_sha256"]:
+            if digest != manifest["splits"][split]["content_sha256"]:
                 raise VerifyError(f"{path}: decoded content does not match the manifest's hash")
     return manifest
 

@@ -148,7 +148,6 @@ def run_method(method_name: str, params: dict, seed: int, n_contingencies: int |
            "n_contingencies": n_contingencies, "memory_limit_mb": memory_limit_mb,
            "inputs": inputs, "hide": [os.path.abspath(p) for p in hide or []],
            "readonly": [os.path.abspath(p) for p in readonly or []]}
-    payload = pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL)
     with tempfile.TemporaryDirectory(prefix="smcbench-run-") as tmp:
         log_path = os.path.join(tmp, "method.log")
         r_fd, w_fd = os.pipe()
@@ -169,8 +168,8 @@ def run_method(method_name: str, params: dict, seed: int, n_contingencies: int |
         chunks: list[bytes] = []
 
         def feed() -> None:
-            try:
-                proc.stdin.write(payload)
+            try:   # streamed: large arrays go to the pipe without a second copy in memory
+                pickle.dump(job, proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
             except (BrokenPipeError, OSError):
                 pass
             finally:

@@ -44,6 +44,23 @@ class Observations:
             object.__setattr__(self, name, arr)
         object.__setattr__(self, "description", copy.deepcopy(dict(self.description)))
 
+    @classmethod
+    def adopt(cls, columns: dict[str, np.ndarray], description: dict[str, Any]) -> "Observations":
+        """Wrap freshly decoded arrays without copying them (the loader hands over ownership).
+
+        The arrays are made read-only in place, so a 1e7-step split costs its arrays once.
+        """
+        n = len(columns["t"])
+        obj = object.__new__(cls)
+        for name in ("t", "episode", "motor", "command", "sensor"):
+            arr = np.asarray(columns[name])
+            if len(arr) != n:
+                raise ValueError(f"Observations.{name} has {len(arr)} rows, expected {n}")
+            arr.setflags(write=False)
+            object.__setattr__(obj, name, arr)
+        object.__setattr__(obj, "description", copy.deepcopy(dict(description)))
+        return obj
+
     def __len__(self) -> int:
         return len(self.t)
 

@@ -6,12 +6,13 @@ message names the file.
 """
 from __future__ import annotations
 
+import hashlib
 import json
-import mmap
 import os
 import struct
 import zlib
 from pathlib import Path
+from typing import Iterable, Iterator
 
 import numpy as np
 from mcap.reader import make_reader
@@ -73,23 +74,29 @@ class LogReader:
         or change the spec silently.  Our writer always stores both CRCs.
         """
         magic = b"\x89MCAP0\r\n"
+        n = self.path.stat().st_size
         with open(self.path, "rb") as f:
-            with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as buf:
-                n = len(buf)
-                self._fail_if(n < 2 * len(magic) + 29 + 13 or buf[:8] != magic or buf[n - 8:] != magic,
-                              "not an MCAP file (missing magic; truncated?)")
-                foot = n - 8 - 29
-                self._fail_if(buf[foot] != 0x02, "MCAP footer missing (truncated?)")
-                summary_start, _, summary_crc = struct.unpack_from("<QQI", buf, foot + 9)
-                self._fail_if(summary_start == 0 or summary_start > foot - 0,
-                              "MCAP file has no summary section (truncated?)")
-                self._fail_if(summary_crc == 0 or zlib.crc32(buf[summary_start:n - 8 - 4]) != summary_crc,
-                              "summary section CRC mismatch (corrupted)")
-                end = summary_start - 13
-                self._fail_if(end < 8 or buf[end] != 0x0F, "MCAP data end record missing")
-                (data_crc,) = struct.unpack_from("<I", buf, end + 9)
-                self._fail_if(data_crc == 0 or zlib.crc32(buf[:end]) != data_crc,
-                              "data section CRC mismatch (corrupted)")
+            self._fail_if(n < 2 * len(magic) + 29 + 13, "not an MCAP file (too short; truncated?)")
+            head = f.read(8)
+            f.seek(n - 8 - 29)
+            tail = f.read(29 + 8)
+            self._fail_if(head != magic or tail[-8:] != magic,
+                          "not an MCAP file (missing magic; truncated?)")
+            self._fail_if(tail[0] != 0x02, "MCAP footer missing (truncated?)")
+            summary_start, _, summary_crc = struct.unpack_from("<QQI", tail, 9)
+            foot = n - 8 - 29
+            self._fail_if(summary_start == 0 or summary_start > foot,
+                          "MCAP file has no summary section (truncated?)")
+            self._fail_if(summary_crc == 0 or _crc32(f, summary_start, n - 8 - 4) != summary_crc,
+                          "summary section CRC mismatch (corrupted)")
+            end = summary_start - 13
+            self._fail_if(end < 8, "MCAP data end record missing")
+            f.seek(end)
+            data_end = f.read(13)
+            self._fail_if(data_end[0] != 0x0F, "MCAP data end record missing")
+            (data_crc,) = struct.unpack_from("<I", data_end, 9)
+            self._fail_if(data_crc == 0 or _crc32(f, 0, end) != data_crc,
+                          "data section CRC mismatch (corrupted)")
 
     # -- errors --------------------------------------------------------------------------------
     def _error(self, msg: str) -> LogError:
@@ -114,34 +121,105 @@ class LogReader:
         except (KeyError, ValueError):
             raise self._error("metadata holds no valid dataset spec") from None
 
-    def table(self, topic: str) -> dict[str, np.ndarray]:
-        """Decode every batch of one table into contiguous arrays (one copy, no per-row work)."""
+    def batches(self, topic: str) -> Iterator[tuple[int, list[np.ndarray]]]:
+        """Yield ``(first_row, arrays)`` per batch of one table, in row order, one chunk at a time.
+
+        The arrays are read-only views of the decompressed chunk; memory stays one chunk
+        whatever the table's length.
+        """
         cols = self.columns(topic)
-        parts: list[list[np.ndarray]] = [[] for _ in cols]
         expected = 0
         try:
             with open(self.path, "rb") as f:
                 reader = make_reader(f, validate_crcs=True)
-                for _, channel, message in reader.iter_messages(topics=[topic], log_time_order=False):
+                # log-time order (batches' log times increase with their first row) reads one
+                # chunk at a time; mcap's file order (log_time_order=False) queues every chunk's
+                # messages before yielding the first one: the whole table in memory.
+                for _, channel, message in reader.iter_messages(topics=[topic], log_time_order=True):
                     offset, count, arrays = decode(message.data, cols)
                     if offset != expected:
                         raise WireError(f"batch at row {offset} follows row {expected}")
                     expected += count
-                    for p, a in zip(parts, arrays):
-                        p.append(a)
+                    yield offset, arrays
         except LogError:
             raise
         except WireError as exc:
             raise self._error(f"table {topic!r}: {exc}") from None
         except Exception as exc:
             raise self._error(f"corrupted data in table {topic!r} ({_short(exc)})") from None
-        out = {}
-        for c, p in zip(cols, parts):
-            out[c.name] = (np.concatenate(p) if len(p) > 1 else p[0].copy()) if p else \
-                np.empty((0,) + c.shape, dtype=c.dtype)
-        rows = {a.shape[0] for a in out.values()}
-        self._fail_if(len(rows) > 1, f"table {topic!r}: columns of unequal length")
+        rows = self.rows(topic)
+        self._fail_if(rows is not None and rows != expected,
+                      f"table {topic!r} holds {expected} rows, its metadata says {rows}")
+
+    def rows(self, topic: str) -> int | None:
+        """Row count of a table as the writer recorded it (None for logs before format 3)."""
+        try:
+            rows = json.loads(self.metadata["rows"])
+        except KeyError:
+            return None
+        except ValueError:
+            raise self._error("metadata field 'rows' is not valid JSON") from None
+        if not isinstance(rows, dict) or topic not in rows or not isinstance(rows[topic], int):
+            raise self._error(f"metadata field 'rows' lacks table {topic!r}")
+        return rows[topic]
+
+    def table(self, topic: str) -> dict[str, np.ndarray]:
+        """Decode every batch of one table into contiguous arrays.
+
+        With the row count recorded by the writer, each column is allocated once and filled
+        batch by batch: peak memory is the arrays plus one chunk.
+        """
+        cols = self.columns(topic)
+        rows = self.rows(topic)
+        if rows is None:
+            parts: list[list[np.ndarray]] = [[] for _ in cols]
+            for _, arrays in self.batches(topic):
+                for p, a in zip(parts, arrays):
+                    p.append(a)
+            out = {c.name: (np.concatenate(p) if len(p) > 1 else p[0].copy()) if p else
+                   np.empty((0,) + c.shape, dtype=c.dtype) for c, p in zip(cols, parts)}
+        else:
+            out = {c.name: np.empty((rows,) + c.shape, dtype=c.dtype) for c in cols}
+            for offset, arrays in self.batches(topic):
+                self._fail_if(offset + (len(arrays[0]) if arrays else 0) > rows,
+                              f"table {topic!r} holds more rows than its metadata says ({rows})")
+                for c, a in zip(cols, arrays):
+                    out[c.name][offset:offset + len(a)] = a
+        lengths = {a.shape[0] for a in out.values()}
+        self._fail_if(len(lengths) > 1, f"table {topic!r}: columns of unequal length")
         return out
+
+    def content_hash(self, topics: Iterable[str] | None = None) -> str:
+        """:func:`~smcbench.logs.writer.table_hash` of the decoded tables, in bounded memory.
+
+        The hash covers each column's bytes in turn, so the table is decoded once per column
+        (one chunk in memory at a time) instead of being held whole.
+        """
+        h = hashlib.sha256()
+        for topic in sorted(self.topics if topics is None else topics):
+            cols = self.columns(topic)
+            rows = self.rows(topic)
+            if rows is None:
+                rows = sum(len(a[0]) if a else 0 for _, a in self.batches(topic))
+            for i, c in enumerate(cols):
+                shape = (rows,) + c.shape
+                h.update(f"{topic}\0{c.name}\0{c.dtype}\0{shape}\0".encode())
+                for _, arrays in self.batches(topic):
+                    h.update(np.ascontiguousarray(arrays[i]).data)
+        return h.hexdigest()
+
+
+def _crc32(f, start: int, stop: int, block: int = 1 << 20) -> int:
+    """CRC-32 of bytes ``start:stop`` of an open file, read in blocks (bounded memory)."""
+    f.seek(start)
+    crc, left = 0, stop - start
+    while left > 0:
+        data = f.read(min(block, left))
+        if not data:
+            break
+        crc = zlib.crc32(data, crc)
+        left -= len(data)
+    return crc
 
 
 def _short(exc: BaseException) -> str:

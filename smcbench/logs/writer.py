@@ -17,10 +17,10 @@ import numpy as np
 from mcap.writer import CompressionType, IndexType, Writer
 
 from .. import __version__
-from .wire import columns_of, columns_to_json, encode, schema
+from .wire import Column, WireError, columns_of, columns_to_json, encode, schema
 
 PROFILE = "smcbench"
-FORMAT_VERSION = "2"  # 2: data-section CRC always written
+FORMAT_VERSION = "3"  # 2: data-section CRC always written; 3: streamed batches, row counts
 #: nanoseconds between two steps of log time
 PERIOD_NS = 1_000_000
 #: rows per batch message (4096-16384) and an upper bound on a batch's bytes
@@ -51,6 +51,124 @@ def _batch_rows(cols_bytes_per_row: int) -> int:
     return int(max(1, min(BATCH_ROWS, BATCH_BYTES // max(cols_bytes_per_row, 1))))
 
 
+def _row_bytes(cols: list[Column]) -> int:
+    return sum(np.dtype(c.dtype).itemsize * c.width for c in cols)
+
+
+class LogWriter:
+    """Stream tables into one MCAP log, batch by batch, in bounded memory.
+
+    ``append(topic, columns)`` adds rows to a table (registering its channel on first use);
+    rows are buffered until a batch is full and then written as one message in a chunk of its
+    own.  ``close(metadata)`` writes the remainders, the metadata record (with each table's row
+    count, so readers can allocate once) and the summary, syncs, and renames the temporary file
+    into place; leaving the ``with`` block without closing deletes it.  Peak memory is one batch
+    per table, whatever the log's length.
+    """
+
+    def __init__(self, path: str | os.PathLike, message_names: Mapping[str, str]):
+        self.path = Path(path)
+        self._names = dict(message_names)
+        self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        self._stream = open(self._tmp, "wb")
+        self._writer = Writer(self._stream, chunk_size=BATCH_BYTES * 4,
+                              compression=CompressionType.ZSTD, index_types=IndexType.ALL,
+                              use_chunking=True, use_statistics=True, use_summary_offsets=True,
+                              enable_crcs=True, enable_data_crcs=True)
+        self._writer.start(profile=PROFILE, library=library_string())
+        #: topic -> [channel id, columns, batch rows, buffered parts, buffered rows, rows, seq]
+        self._tables: dict[str, list] = {}
+        self.digest: str | None = None
+
+    def __enter__(self) -> "LogWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.digest is None:
+            self.abort()
+
+    @property
+    def rows(self) -> dict[str, int]:
+        """Rows appended so far, per table."""
+        return {topic: t[5] + t[4] for topic, t in self._tables.items()}
+
+    def columns(self, topic: str) -> list[Column]:
+        return self._tables[topic][1]
+
+    def append(self, topic: str, table: Mapping[str, np.ndarray]) -> None:
+        """Add rows to ``topic``; later calls must carry the same columns, dtypes and shapes."""
+        cols = columns_of(table)
+        arrays = [np.asarray(table[c.name]) for c in cols]
+        if topic not in self._tables:
+            full = self._names[topic]
+            package, message = full.rsplit(".", 1)
+            schema_id = self._writer.register_schema(full, "protobuf", schema(package, message, cols))
+            channel_id = self._writer.register_channel(topic, "protobuf", schema_id,
+                                                       metadata={"columns": columns_to_json(cols)})
+            self._tables[topic] = [channel_id, cols, _batch_rows(_row_bytes(cols)), [], 0, 0, 0]
+        entry = self._tables[topic]
+        if cols != entry[1]:
+            raise WireError(f"table {topic!r}: appended columns {cols} differ from {entry[1]}")
+        entry[3].append(arrays)
+        entry[4] += arrays[0].shape[0] if arrays else 0
+        while entry[4] >= entry[2]:
+            self._emit(topic, entry[2])
+
+    def _emit(self, topic: str, n: int) -> None:
+        """Write the first ``n`` buffered rows of ``topic`` as one batch message."""
+        entry = self._tables[topic]
+        channel_id, cols, _, parts, buffered, written, seq = entry
+        take, rest, got = [], [], 0
+        for arrays in parts:
+            m = arrays[0].shape[0] if arrays else 0
+            if got >= n:
+                rest.append(arrays)
+            elif got + m <= n:
+                take.append(arrays)
+            else:
+                k = n - got
+                take.append([a[:k] for a in arrays])
+                rest.append([a[k:] for a in arrays])
+            got += m
+        if n == 0:      # an empty table: one batch of empty columns
+            batch = [np.empty((0,) + c.shape, dtype=c.dtype) for c in cols]
+        else:
+            batch = [np.concatenate([p[i] for p in take]) if len(take) > 1 else take[0][i]
+                     for i in range(len(cols))]
+        log_time = written * PERIOD_NS
+        self._writer.add_message(channel_id, log_time=log_time, publish_time=log_time,
+                                 data=encode(written, batch), sequence=seq)
+        self._writer.flush()  # one batch per chunk: tables can be read separately
+        entry[3], entry[4], entry[5], entry[6] = rest, buffered - n, written + n, seq + 1
+
+    def close(self, metadata: Mapping[str, str]) -> str:
+        """Finish the log and move it into place; return the file's SHA-256."""
+        for topic, entry in self._tables.items():
+            while entry[4] > 0 or entry[6] == 0:   # an empty table still gets one batch
+                self._emit(topic, min(entry[4], entry[2]))
+        rows = {topic: entry[5] for topic, entry in self._tables.items()}
+        meta = dict(metadata)
+        meta.update({"format_version": FORMAT_VERSION,
+                     "end_time_ns": str(max([max(r - 1, 0) * PERIOD_NS for r in rows.values()] or [0])),
+                     "tables": json.dumps(sorted(rows)),
+                     "rows": json.dumps(rows, sort_keys=True)})
+        self._writer.add_metadata("smcbench", {k: str(v) for k, v in sorted(meta.items())})
+        self._writer.finish()
+        self._stream.flush()
+        os.fsync(self._stream.fileno())
+        self._stream.close()
+        digest = file_sha256(self._tmp)
+        os.replace(self._tmp, self.path)
+        self.digest = digest
+        return digest
+
+    def abort(self) -> None:
+        """Drop the unfinished log: nothing at ``path`` is touched."""
+        if not self._stream.closed:
+            self._stream.close()
+        self._tmp.unlink(missing_ok=True)
+
+
 def write_log(path: str | os.PathLike, tables: Mapping[str, Mapping[str, np.ndarray]],
               metadata: Mapping[str, str], message_names: Mapping[str, str]) -> str:
     """Write ``tables`` (topic -> columns) to ``path``; return the file's SHA-256.
@@ -59,47 +177,10 @@ def write_log(path: str | os.PathLike, tables: Mapping[str, Mapping[str, np.ndar
     written to a temporary name in the same folder, synced, and renamed into place, so an
     interrupted write never leaves a file that looks complete.
     """
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as stream:
-            writer = Writer(stream, chunk_size=BATCH_BYTES * 4, compression=CompressionType.ZSTD,
-                            index_types=IndexType.ALL, use_chunking=True, use_statistics=True,
-                            use_summary_offsets=True, enable_crcs=True, enable_data_crcs=True)
-            writer.start(profile=PROFILE, library=library_string())
-            end_time = 0
-            for topic, table in tables.items():
-                cols = columns_of(table)
-                arrays = [np.asarray(table[c.name]) for c in cols]
-                full = message_names[topic]
-                package, message = full.rsplit(".", 1)
-                schema_id = writer.register_schema(full, "protobuf", schema(package, message, cols))
-                channel_id = writer.register_channel(topic, "protobuf", schema_id,
-                                                     metadata={"columns": columns_to_json(cols)})
-                n = arrays[0].shape[0] if arrays else 0
-                row_bytes = sum(a.dtype.itemsize * int(np.prod(a.shape[1:], dtype=np.int64))
-                                for a in arrays)
-                step = _batch_rows(row_bytes)
-                for seq, start in enumerate(range(0, max(n, 1), step)):
-                    data = encode(start, [a[start:start + step] for a in arrays])
-                    log_time = start * PERIOD_NS
-                    writer.add_message(channel_id, log_time=log_time, publish_time=log_time,
-                                       data=data, sequence=seq)
-                    writer.flush()  # one batch per chunk: topics can be read separately
-                end_time = max(end_time, max(n - 1, 0) * PERIOD_NS)
-            meta = dict(metadata)
-            meta.update({"format_version": FORMAT_VERSION, "end_time_ns": str(end_time),
-                         "tables": json.dumps(sorted(tables))})
-            writer.add_metadata("smcbench", {k: str(v) for k, v in sorted(meta.items())})
-            writer.finish()
-            stream.flush()
-            os.fsync(stream.fileno())
-        digest = file_sha256(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return digest
+    with LogWriter(path, message_names) as log:
+        for topic, table in tables.items():
+            log.append(topic, table)
+        return log.close(metadata)
 
 
 def file_sha256(path: str | os.PathLike) -> str:

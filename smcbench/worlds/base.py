@@ -6,6 +6,8 @@ seeded steps, each a pure function of its inputs:
 1. ``setup(rng)`` draws what is fixed for the whole instance and shared by its splits (for
    example the objects' textures);
 2. ``rollout(setup, split, rng)`` simulates all episodes of one split, vectorised;
+   ``rollout_batches`` yields the same split as consecutive blocks of whole episodes, so a
+   long split streams to disk in bounded memory (its concatenation is ``rollout``);
 3. ``queries(setup, train, test, rng)`` draws counterfactual prediction queries on the test
    split and answers them with the simulator (inputs are observable, answers are truth).
 
@@ -15,7 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Mapping
+from typing import Any, ClassVar, Iterator, Mapping
 
 import numpy as np
 
@@ -41,6 +43,17 @@ class Rollout:
     def n_steps(self) -> int:
         return int(self.obs["t"].shape[0])
 
+    @staticmethod
+    def concat(parts: list["Rollout"]) -> "Rollout":
+        """One rollout from consecutive blocks (columns concatenated in order)."""
+        if len(parts) == 1:
+            return parts[0]
+
+        def cat(key: str) -> dict[str, np.ndarray]:
+            first = getattr(parts[0], key)
+            return {c: np.concatenate([getattr(p, key)[c] for p in parts]) for c in first}
+        return Rollout(obs=cat("obs"), truth=cat("truth"), episode_truth=cat("episode_truth"))
+
 
 @dataclass(frozen=True)
 class QuerySet:
@@ -62,6 +75,10 @@ class World:
     name: ClassVar[str] = ""
     #: Hidden per-step label that contingency recovery is scored against.
     truth_label: ClassVar[str] = ""
+    #: What ``queries`` reads of each split, as ``"part.column"`` (``part``: obs, truth,
+    #: episode_truth); None means everything.  The generator keeps only these columns of a
+    #: streamed split in memory.
+    query_needs: ClassVar[dict[str, tuple[str, ...]] | None] = None
 
     # -- the three generation steps -------------------------------------------------------
     def setup(self, rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -69,8 +86,14 @@ class World:
         return {}
 
     def rollout(self, setup: Mapping[str, np.ndarray], split: str,
-                rng: np.random.Generator) -> Rollout:  # pragma: no cover - abstract
-        raise NotImplementedError
+                rng: np.random.Generator) -> Rollout:
+        """The whole split in memory (the concatenation of :meth:`rollout_batches`)."""
+        return Rollout.concat(list(self.rollout_batches(setup, split, rng)))
+
+    def rollout_batches(self, setup: Mapping[str, np.ndarray], split: str,
+                        rng: np.random.Generator) -> Iterator[Rollout]:  # pragma: no cover
+        """Yield the split as consecutive blocks of whole episodes (episode ids global)."""
+        yield self.rollout(setup, split, rng)
 
     def queries(self, setup: Mapping[str, np.ndarray], train: Rollout, test: Rollout,
                 rng: np.random.Generator) -> QuerySet:  # pragma: no cover - abstract

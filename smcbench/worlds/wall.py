@@ -8,7 +8,7 @@ state, and so a contingency: a one-dimensional manifold in the (sensor, motor) s
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar, Mapping
+from typing import Any, ClassVar, Iterator, Mapping
 
 import numpy as np
 
@@ -22,6 +22,7 @@ class Wall(World):
 
     name: ClassVar[str] = "wall"
     truth_label: ClassVar[str] = "wall"
+    query_needs: ClassVar[dict[str, tuple[str, ...]] | None] = {"test": ("truth.wall",)}
 
     theta_max: float = float(np.pi / 4)
     s_max: float = 3.8
@@ -81,9 +82,26 @@ class Wall(World):
     def split_size(self, split: str) -> int:
         return self.train_steps if split == "train" else self.test_steps
 
-    def rollout(self, setup: Mapping[str, np.ndarray], split: str,
-                rng: np.random.Generator) -> Rollout:
+    #: steps simulated at once when a split streams to disk (rounded down to whole episodes)
+    BLOCK_STEPS: ClassVar[int] = 1 << 20
+
+    def rollout_batches(self, setup: Mapping[str, np.ndarray], split: str,
+                        rng: np.random.Generator) -> Iterator[Rollout]:
+        """Blocks of whole episodes: the first from ``rng``, block b > 0 from ``rng.spawn``'s b-th child.
+
+        A split of at most ``BLOCK_STEPS`` steps (every standard dataset) is one block drawn
+        from the split's own generator; a longer one never holds more than a block in memory.
+        """
         n_ep, n = self.split_size(split) // self.episode_steps, self.episode_steps
+        per = max(1, self.BLOCK_STEPS // n)
+        starts = list(range(0, n_ep, per))
+        streams = [rng] + (rng.spawn(len(starts) - 1) if len(starts) > 1 else [])
+        for first, block_rng in zip(starts, streams):
+            yield self._episodes(first, min(per, n_ep - first), block_rng)
+
+    def _episodes(self, first: int, n_ep: int, rng: np.random.Generator) -> Rollout:
+        """Episodes ``first .. first + n_ep - 1``, vectorised over episodes and steps."""
+        n = self.episode_steps
         policy = Babbling(p_move=self.p_motor, step_sd=self.step_sd)
         theta = policy.trajectory(n_ep, n, -self.theta_max, self.theta_max, rng)
         command = np.diff(theta, axis=1, prepend=theta[:, :1])
@@ -91,12 +109,14 @@ class Wall(World):
         jumps = rng.random((n_ep, n)) < self.p_env
         jumps[:, 0] = False
         offsets = rng.integers(1, self.n_walls, (n_ep, n)) * jumps
+        del jumps
         start = rng.integers(0, self.n_walls, n_ep)
         wall = (start[:, None] + np.cumsum(offsets, axis=1)) % self.n_walls
+        del offsets
         theta, command, wall = theta.ravel(), command.ravel(), wall.ravel()
         obs = {
             "t": np.tile(np.arange(n, dtype=np.int64), n_ep),
-            "episode": np.repeat(np.arange(n_ep, dtype=np.int64), n),
+            "episode": np.repeat(np.arange(first, first + n_ep, dtype=np.int64), n),
             "motor": theta[:, None],
             "command": command[:, None],
             "sensor": self.sense(theta, wall)[:, None],
@@ -106,9 +126,10 @@ class Wall(World):
     def queries(self, setup: Mapping[str, np.ndarray], train: Rollout, test: Rollout,
                 rng: np.random.Generator) -> QuerySet:
         """"What will I sense if I turn to theta*?", from random test steps, theta* uniform."""
-        step = np.sort(rng.integers(0, test.n_steps, self.n_queries))
+        walls = test.truth["wall"]
+        step = np.sort(rng.integers(0, len(walls), self.n_queries))
         target = rng.uniform(-self.theta_max, self.theta_max, self.n_queries)
-        reading = self.sense(target, test.truth["wall"][step])
+        reading = self.sense(target, walls[step])
         inputs = {"step": step.astype(np.int64), "target": target[:, None],
                   "outcome_edges": self.outcome_edges()}
         return QuerySet(inputs=inputs, answers={"outcome": self.outcome_bin(reading)})
