@@ -30,7 +30,7 @@ class Dataset:
         self.path = path
         self.manifest = dict(manifest or {})
         self.test_seed = test_seed
-        self.world = spec.make_world()
+        self.world = spec.make_world(seed)
         self._source = source
 
     def __repr__(self) -> str:
@@ -58,7 +58,8 @@ class Dataset:
     def truth(self, split: str) -> Truth:
         return Truth(steps=self._table(split, "/truth"),
                      episodes=self._table(split, "/truth/episodes"),
-                     static=self._table(split, "/truth/static"))
+                     static=self._table(split, "/truth/static"),
+                     setup=self._table(split, "/truth/setup"))
 
     def queries(self) -> Queries:
         q = self._table("test", "/queries")
@@ -96,7 +97,8 @@ def open_folder(folder: str | Path) -> Dataset:
     raw = manifest["spec"]
     spec = DatasetSpec(name=raw["name"], version=raw["version"], world=raw["world"],
                        params=raw["params"], description=raw.get("description", ""),
-                       evaluation=raw.get("evaluation", {}), overrides=raw.get("overrides", {}))
+                       evaluation=raw.get("evaluation", {}), overrides=raw.get("overrides", {}),
+                       per_seed=raw.get("per_seed", {}))
     return Dataset(spec, int(manifest["seed"]), _file_source(folder), path=folder, manifest=manifest)
 
 

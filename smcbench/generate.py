@@ -31,6 +31,7 @@ TOPICS = {
     "/truth": "Truth",
     "/truth/episodes": "EpisodeTruth",
     "/truth/static": "StaticTruth",
+    "/truth/setup": "SetupTruth",
     "/queries": "Queries",
     "/queries/alphabet": "QueryAlphabet",
     "/truth/answers": "Answers",
@@ -95,10 +96,11 @@ def stream(spec: DatasetSpec, seed: int, sink: Callable[[str, str, dict[str, np.
     read are kept, so a long split never sits in memory whole.
     """
     say = progress or (lambda msg: None)
-    world = spec.make_world()
+    world = spec.make_world(seed)
     world_ss, train_ss, test_roll_ss, query_ss = _streams(seed, test_seed)
     setup = world.setup(np.random.default_rng(world_ss))
     static = world.static_truth()
+    hidden_setup = world.setup_truth(setup)
     kept: dict[str, list[Rollout]] = {}
     for split, ss in (("train", train_ss), ("test", test_roll_ss)):
         say(f"simulating {split} split")
@@ -109,6 +111,8 @@ def stream(spec: DatasetSpec, seed: int, sink: Callable[[str, str, dict[str, np.
                 sink(split, topic, cols)
         if static:
             sink(split, "/truth/static", static)
+        if hidden_setup:
+            sink(split, "/truth/setup", hidden_setup)
     say("drawing prediction queries")
     train = Rollout.concat(kept["train"]) if kept["train"] else None
     test = Rollout.concat(kept["test"])
@@ -165,7 +169,7 @@ def generate(spec: DatasetSpec, seed: int = 0, out: Path | None = None, force: b
         return folder
     folder.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(folder)
-    world = spec.make_world()
+    world = spec.make_world(seed)
     description = json.dumps(world.description(), sort_keys=True)
     names = {topic: f"smcbench.{spec.world}.{message}" for topic, message in TOPICS.items()}
     logs = {split: LogWriter(folder / f"{split}.mcap", names) for split in SPLITS}

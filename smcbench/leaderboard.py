@@ -26,8 +26,11 @@ REQUIRED_METRICS = {
 }
 BASELINE_ORDER = ("spectral", "markov", "modularity")
 #: datasets of the headline table: the paper's three worlds, the noise control, the challenges
-HEADLINE = ("wall", "objects", "retina", "retina-noise", "wall-lowdata", "objects-local",
-            "objects-noisy")
+HEADLINE = ("wall", "objects", "retina", "retina-noise", "wall-lowdata", "wall-unknown-k",
+            "objects-local", "objects-noisy", "retina-naive", "retina-naive-noise")
+#: the track a headline column shows (default: known-k)
+HEADLINE_TRACK = {"wall-unknown-k": "unknown-k"}
+HEADLINE_TITLE = "## Headline (known-k track; wall-unknown-k: unknown-k track)"
 
 
 class LeaderboardError(ValueError):
@@ -212,7 +215,7 @@ def render(records: list[dict]) -> str:
            "per query gained over the marginal predictor; retina: visual-field map accuracy. "
            "Reference rows are computed by the evaluator: `@truth`, `@chance` (random labels), "
            "`@marginal` (one contingency). ✓ verified: records from `--private-seed` runs.", ""]
-    out += ["## Headline (known-k track)", ""] + headline(records) + [""]
+    out += [HEADLINE_TITLE, ""] + headline(records) + [""]
     ranks: dict[str, list[int]] = defaultdict(list)
     for (name, track), recs in sections.items():
         lines, methods = section_table(name, track, recs)
@@ -242,11 +245,16 @@ def render(records: list[dict]) -> str:
 
 
 def headline(records: list[dict]) -> list[str]:
-    """Known-k ARI (retina: visual-field accuracy) per dataset and method: the README table."""
+    """Known-k ARI (retina: visual-field accuracy) per dataset and method: the README table.
+
+    A dataset listed in ``HEADLINE_TRACK`` shows that track instead (wall-unknown-k: unknown-k).
+    """
     names = [n for n in HEADLINE if any(r["dataset"]["name"] == n for r in records)]
     by = defaultdict(list)
     for r in records:
-        if r["track"] == "known-k" and r["status"] == "ok" and r["dataset"]["name"] in names:
+        name = r["dataset"]["name"]
+        if (name in names and r["status"] == "ok"
+                and r["track"] == HEADLINE_TRACK.get(name, "known-k")):
             by[(r["method"]["label"], r["method"].get("reference", False))].append(r)
     methods = sorted(by, key=lambda m: (m[1], BASELINE_ORDER.index(m[0]) if m[0] in BASELINE_ORDER
                                         else 99, m[0]))
@@ -299,7 +307,7 @@ START, END = "<!-- leaderboard:start -->", "<!-- leaderboard:end -->"
 
 def readme_block(leaderboard_text: str) -> str:
     lines = leaderboard_text.split("\n")
-    i = lines.index("## Headline (known-k track)")
+    i = lines.index(HEADLINE_TITLE)
     j = next(k for k in range(i + 2, len(lines)) if not lines[k].startswith("|"))
     return "\n".join(lines[i + 2:j])
 

@@ -25,6 +25,27 @@ def _fill(ds: Dataset, cache: dict) -> None:
         cache["queries"] = ds.queries()
 
 
+def _camera_order(ds: Dataset, cache: dict) -> tuple[Any, Any]:
+    """Train and test observations with each field's pixels in the camera's own order.
+
+    The prediction outcomes are codes of the world's field contents; a naive agent that reads
+    its pixels permuted (retina ``permute_fields``) is scored on the same outcomes, so the
+    evaluator's implied predictor and leftover-predictability measure read the fields in camera
+    order (from the hidden permutation).  The method itself only ever sees its own order.
+    """
+    if "train_camera" not in cache:
+        world = ds.world
+        train, test = cache["train_obs"], cache["test_obs"]
+        if getattr(world, "permute_fields", False):
+            from .tasks import Observations
+            perm = ds.truth("train").setup["field_permutation"]
+            train, test = (Observations(o.t, o.episode, o.motor, o.command,
+                                        world.unpermute(o.sensor, perm), o.description)
+                           for o in (train, test))
+        cache["train_camera"], cache["test_camera"] = train, test
+    return cache["train_camera"], cache["test_camera"]
+
+
 # -- scoring -----------------------------------------------------------------------------------
 def scored_steps(ds: Dataset) -> tuple[np.ndarray | None, np.ndarray | None, int]:
     """(mask of scored test steps, their truth labels, number excluded) for ARI."""
@@ -59,6 +80,7 @@ def score(ds: Dataset, outputs: dict[str, Any], alpha: float, cache: dict) -> di
         m.update(ari=None, ami=None, n_scored=0, n_excluded=0)
     # prediction
     if world.name == "retina":
+        train_obs, test_obs = _camera_order(ds, cache)
         shape = (len(world.commands), world.n_fields)
         if "marginal_ll" not in cache:
             cache["marginal_ll"] = metrics.mean_log_likelihood(retina_log_proba(

@@ -14,7 +14,12 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
+import numpy as np
+
 from .worlds import WORLDS, World
+
+#: mixed into the seed that draws per-seed parameters (independent of the simulation's streams)
+PER_SEED_TAG = 0x9E75EED
 
 EVALUATION_DEFAULTS = {"alpha": 0.5, "time_limit_s": 1800, "memory_limit_mb": 8192,
                        "threads": 1, "seeds": [0, 1, 2, 3, 4]}
@@ -36,15 +41,37 @@ class DatasetSpec:
     evaluation: dict[str, Any] = field(default_factory=lambda: dict(EVALUATION_DEFAULTS))
     overrides: dict[str, Any] = field(default_factory=dict)
     content_sha256: dict[str, str] = field(default_factory=dict)
+    #: parameters that vary with the instance's seed: name -> choices (see :meth:`params_for`)
+    per_seed: dict[str, list[Any]] = field(default_factory=dict)
 
-    def make_world(self) -> World:
-        return WORLDS[self.world].from_params(self.params)
+    def params_for(self, seed: int | None) -> dict[str, Any]:
+        """The parameters of instance ``seed``: ``params`` with each per-seed one drawn.
+
+        A per-seed parameter takes one of its choices, drawn from ``SeedSequence([seed,
+        PER_SEED_TAG])``, so every seed, public or private, has its own value (for example a
+        number of walls that a method cannot know in advance) and the same seed always the same.
+        """
+        if not self.per_seed or seed is None:
+            return dict(self.params)
+        out = dict(self.params)
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), PER_SEED_TAG]))
+        for key in sorted(self.per_seed):
+            choices = self.per_seed[key]
+            out[key] = choices[int(rng.integers(0, len(choices)))]
+        return out
+
+    def make_world(self, seed: int | None = None) -> World:
+        """The world of instance ``seed`` (``None``: the spec's base parameters)."""
+        return WORLDS[self.world].from_params(self.params_for(seed))
 
     def to_json(self) -> dict[str, Any]:
         """The spec as recorded in logs and manifests (expected hashes excluded)."""
-        return {"name": self.name, "version": self.version, "world": self.world,
-                "params": self.params, "evaluation": self.evaluation,
-                "overrides": self.overrides, "description": self.description}
+        out = {"name": self.name, "version": self.version, "world": self.world,
+               "params": self.params, "evaluation": self.evaluation,
+               "overrides": self.overrides, "description": self.description}
+        if self.per_seed:
+            out["per_seed"] = self.per_seed
+        return out
 
     @property
     def instance_name(self) -> str:
@@ -127,12 +154,25 @@ def resolve(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None
     except (KeyError, TypeError, ValueError) as exc:
         msg = exc.args[0] if exc.args else str(exc)
         raise SpecError(f"dataset {raw['name']!r}: {msg}") from None
+    per_seed = raw.get("per_seed", {})
+    if not isinstance(per_seed, dict) or not all(isinstance(v, list) and v for v in per_seed.values()):
+        raise SpecError(f"dataset {raw['name']!r}: field 'per_seed' must map parameters to "
+                        f"non-empty lists of choices")
+    per_seed = {k: v for k, v in per_seed.items() if k not in overrides}  # an override fixes it
+    for key, choices in per_seed.items():
+        for choice in choices:
+            try:
+                world_cls.from_params({**params, key: choice})
+            except (KeyError, TypeError, ValueError) as exc:
+                msg = exc.args[0] if exc.args else str(exc)
+                raise SpecError(f"dataset {raw['name']!r}: per_seed {key!r}: {msg}") from None
     normalised = {k: _normal(v) for k, v in sorted(overrides.items())}
     return DatasetSpec(name=raw["name"], version=str(raw["version"]), world=raw["world"],
                        params=world.params(), description=raw.get("description", ""),
                        evaluation=evaluation,
                        overrides={k: normalised[k] for k in normalised},
-                       content_sha256=dict(raw.get("content_sha256", {})) if not overrides else {})
+                       content_sha256=dict(raw.get("content_sha256", {})) if not overrides else {},
+                       per_seed=per_seed)
 
 
 def _coerce_eval(key: str, value: Any) -> Any:

@@ -9,6 +9,14 @@ from .logs import LogReader
 from .spec import resolve, standard_names
 
 
+def _k(spec, world) -> str:
+    """Known-k of a dataset, or the range it is drawn from when it changes with the seed."""
+    if spec.per_seed:
+        ks = sorted({spec.make_world(s).n_contingencies for s in range(64)})
+        return f"{ks[0]}-{ks[-1]} (per seed)"
+    return str(world.n_contingencies)
+
+
 def datasets_table() -> str:
     """One row per standard dataset: world, version, sizes, known-k, description."""
     rows = [("name", "world", "version", "train", "test", "k", "description")]
@@ -17,7 +25,7 @@ def datasets_table() -> str:
         world = spec.make_world()
         unit = "steps" if spec.world == "wall" else "scenes"
         rows.append((name, spec.world, spec.version, f"{world.split_size('train')} {unit}",
-                     f"{world.split_size('test')} {unit}", str(world.n_contingencies),
+                     f"{world.split_size('test')} {unit}", _k(spec, world),
                      spec.description))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r[:-1], widths)) + "  " + r[-1] for r in rows]

@@ -131,11 +131,13 @@ class Queries:
 
 @dataclass(frozen=True, eq=False)
 class Truth:
-    """Hidden labels of one split: per step, per episode, and static (never given to methods)."""
+    """Hidden labels of one split: per step, per episode, static, and the instance's setup
+    (for example a naive agent's pixel order); never given to methods."""
 
     steps: dict[str, np.ndarray]
     episodes: dict[str, np.ndarray] = field(default_factory=dict)
     static: dict[str, np.ndarray] = field(default_factory=dict)
+    setup: dict[str, np.ndarray] = field(default_factory=dict)
 
     def to_pandas(self):
         """Per-step labels as a DataFrame (multi-column labels are split into ``name_k``)."""

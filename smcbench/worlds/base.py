@@ -103,6 +103,10 @@ class World:
         """Hidden structure that is the same for every step (default: none)."""
         return {}
 
+    def setup_truth(self, setup: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """What of the instance's setup is hidden truth worth logging, as one table (default: none)."""
+        return {}
+
     # -- description ------------------------------------------------------------------------
     def description(self) -> dict[str, Any]:  # pragma: no cover - abstract
         """What a naive agent may know of its body: shapes, dtypes, the command set."""

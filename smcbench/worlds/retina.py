@@ -41,6 +41,7 @@ class Retina(World):
     test_scenes: int = 100
     n_codes: int = 10
     n_queries: int = 20_000
+    permute_fields: bool = False   # each field's pixels in a fixed random order of its own
 
     def validate(self) -> None:
         checks = [
@@ -95,6 +96,33 @@ class Retina(World):
     def static_truth(self) -> dict[str, np.ndarray]:
         return {"visual_field_map": self.visual_field_map()}
 
+    def setup_truth(self, setup: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The naive agent's pixel order: ``field_permutation[b, j]`` is the pixel of field b (row-major
+        within the field) that its sensor j reads."""
+        return {"field_permutation": np.asarray(setup["field_permutation"])} if self.permute_fields else {}
+
+    # -- the naive agent's pixel order ---------------------------------------------------------
+    def setup(self, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        """With ``permute_fields``, one fixed random order of the pixels per receptive field."""
+        if not self.permute_fields:
+            return {}
+        return {"field_permutation": np.stack([rng.permutation(self.field ** 2)
+                                               for _ in range(self.n_fields)]).astype(np.int64)}
+
+    def permute(self, images: np.ndarray, perm: np.ndarray) -> np.ndarray:
+        """Camera images as the naive agent reads them: sensor j of field b is pixel perm[b, j]."""
+        pix = self.field_pixels()
+        out = images.copy()
+        out[:, pix] = images[:, np.take_along_axis(pix, perm, axis=1)]
+        return out
+
+    def unpermute(self, sensor: np.ndarray, perm: np.ndarray) -> np.ndarray:
+        """The inverse of :meth:`permute`: readings back in the camera's row-major pixel order."""
+        pix = self.field_pixels()
+        out = sensor.copy()
+        out[:, np.take_along_axis(pix, perm, axis=1)] = sensor[:, pix]
+        return out
+
     def split_size(self, split: str) -> int:
         return self.train_scenes if split == "train" else self.test_scenes
 
@@ -142,20 +170,28 @@ class Retina(World):
             "command": command.astype(np.float64),
             "sensor": self.view(images, episode, xy),
         }
+        if self.permute_fields:
+            obs["sensor"] = self.permute(obs["sensor"], setup["field_permutation"])
         truth = {"scene": episode.copy(), "saccade": cmd.reshape(-1).astype(np.int64)}
         episode_truth = {"kind": np.full(n_scenes, 0 if self.kind == "squares" else 1, np.int64),
                          "image": images.reshape(n_scenes, -1)}
         return Rollout(obs=obs, truth=truth, episode_truth=episode_truth)
 
-    def codebook(self, train: Rollout, rng: np.random.Generator) -> np.ndarray:
+    def codebook(self, train: Rollout, rng: np.random.Generator,
+                 setup: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
         """The dataset's fixed K-means codebook of field contents, shared by all fields.
 
-        Fitted on the train split's observations only (every field of every step).
+        Fitted on the train split's observations only (every field of every step), in the
+        camera's own pixel order (with ``permute_fields``, the readings are put back in order:
+        the outcomes are the world's, whatever order the agent reads its pixels in).
         """
         from sklearn.cluster import KMeans
         from threadpoolctl import threadpool_limits
 
-        fields = train.obs["sensor"][:, self.field_pixels()].reshape(-1, self.field ** 2)
+        sensor = train.obs["sensor"]
+        if self.permute_fields:
+            sensor = self.unpermute(sensor, setup["field_permutation"])
+        fields = sensor[:, self.field_pixels()].reshape(-1, self.field ** 2)
         seed = int(rng.integers(0, 2**31 - 1))
         with threadpool_limits(1):  # the same floating-point sums whatever the thread settings
             km = KMeans(n_clusters=self.n_codes, n_init=4, random_state=seed).fit(fields.astype(np.float64))
@@ -175,7 +211,7 @@ class Retina(World):
                 rng: np.random.Generator) -> QuerySet:
         """"After saccade q, what code will field b hold?", for saccades the agent did not make."""
         code_rng, q_rng = rng.spawn(2)
-        codebook = self.codebook(train, code_rng)
+        codebook = self.codebook(train, code_rng, setup)
         n_q, n_try = self.n_queries, 16
         step = q_rng.integers(0, test.n_steps, n_q)
         target_field = q_rng.integers(0, self.n_fields, n_q)
@@ -215,9 +251,11 @@ class Retina(World):
             "commands": self.commands.tolist(),
             "command_names": list(SACCADE_NAMES),
             "fields": self.field_pixels().tolist(),
+            "pixel_order": ("unknown: each field's pixels in a fixed order of its own"
+                            if self.permute_fields else "row-major within each field"),
             "n_outcomes": self.n_codes,
-            "query": "code (row of `codebook`, nearest centre) of field target[1] after saccade "
-                     "target[0]",
+            "query": "code (row of `codebook`, nearest centre, pixels in the camera's row-major "
+                     "order) of field target[1] after saccade target[0]",
         }
 
     @property
