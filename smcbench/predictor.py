@@ -52,6 +52,52 @@ def pooled_log_proba(train_group: np.ndarray, train_ctx: np.ndarray, train_outco
     return np.log(n_gxo + alpha) - np.log(n_gx + alpha * n_outcomes)
 
 
+#: smoothing strengths tried when alpha is chosen on held-out train data (10^-4 .. 10^3, three
+#: per decade): wide, because with little data the marginal wants alpha near 10 and beyond
+ALPHA_GRID = np.round(np.geomspace(1e-4, 1e3, 22), 6)
+#: contiguous folds of the train samples for choosing alpha
+ALPHA_FOLDS = 5
+HELDOUT = "heldout"
+
+
+def heldout_alpha(train_group: np.ndarray, train_ctx: np.ndarray, train_outcome: np.ndarray,
+                  n_outcomes: int, grid: np.ndarray = ALPHA_GRID, folds: int = ALPHA_FOLDS) -> float:
+    """The alpha of :func:`pooled_log_proba` that best predicts held-out train samples.
+
+    The samples (in step order) are cut into ``folds`` contiguous blocks, so that a held-out
+    block holds whole stretches of episodes, with environmental states the other blocks may
+    never have seen, as the test split does.  Each block is predicted from the counts of the
+    others; the grid value with the highest total log-likelihood wins (the smallest on a tie).
+    Tuning per model is what keeps a fixed alpha from flattering sparse partitions: with little
+    data, one alpha for all makes a random partition (thin counts, flatter predictions) beat
+    the marginal on unseen states.
+    """
+    n = len(train_group)
+    grid = np.asarray(grid, dtype=np.float64)
+    if n < 2 * folds:
+        return float(grid[len(grid) // 2])
+    n_ctx = int(train_ctx.max(initial=0)) + 1
+    _, g = np.unique(train_group, return_inverse=True)
+    gx = g.astype(np.int64).ravel() * n_ctx + train_ctx
+    gxo = gx * n_outcomes + train_outcome
+    edges = np.linspace(0, n, folds + 1).astype(np.int64)
+    total = np.zeros(len(grid))
+    for a, b in zip(edges[:-1], edges[1:]):             # a handful of folds, vectorised inside
+        rest = np.r_[0:a, b:n]
+        n_gx = _keys_lookup(gx[rest], gx[a:b]).astype(np.float64)
+        n_gxo = _keys_lookup(gxo[rest], gxo[a:b]).astype(np.float64)
+        total += (np.log(n_gxo[None, :] + grid[:, None])
+                  - np.log(n_gx[None, :] + grid[:, None] * n_outcomes)).sum(axis=1)
+    return float(grid[int(np.argmax(total))])
+
+
+def _alpha(alpha: float | str, t_group, t_ctx, t_out, n_outcomes: int, info: dict | None) -> float:
+    value = heldout_alpha(t_group, t_ctx, t_out, n_outcomes) if alpha == HELDOUT else float(alpha)
+    if info is not None:
+        info["alpha"] = value
+    return value
+
+
 def pooled_distribution(train_group, train_ctx, train_outcome, query_group, query_ctx,
                         n_outcomes: int, alpha: float) -> np.ndarray:
     """The whole (n_queries, n_outcomes) log-probability table (for tests and small cases)."""
@@ -88,8 +134,12 @@ def objects_outcome(alphabet: Mapping[str, np.ndarray], sensor: np.ndarray,
 
 
 def implied_log_proba(world, train_obs, train_labels, test_labels, queries, answers,
-                      alpha: float) -> np.ndarray:
-    """log P(true outcome) per query under the predictor implied by a partition."""
+                      alpha: float | str, info: dict | None = None) -> np.ndarray:
+    """log P(true outcome) per query under the predictor implied by a partition.
+
+    ``alpha`` is the smoothing strength, or ``"heldout"`` to choose it for this partition on
+    held-out train samples (:func:`heldout_alpha`); the value used goes to ``info["alpha"]``.
+    """
     q_group = np.asarray(test_labels)[queries.step]
     if world.name == "wall":
         t_ctx, t_out = wall_features(world, train_obs.motor, train_obs.sensor)
@@ -105,12 +155,13 @@ def implied_log_proba(world, train_obs, train_labels, test_labels, queries, answ
         q_ctx = np.zeros(len(queries), np.int64)
     else:
         raise ValueError(f"no partition-implied predictor for world {world.name!r}")
+    alpha = _alpha(alpha, t_group, t_ctx, t_out, queries.n_outcomes, info)
     return pooled_log_proba(t_group, t_ctx, t_out, q_group, q_ctx, answers,
                             queries.n_outcomes, alpha)
 
 
 def retina_log_proba(world, train_obs, test_obs, vf_map: np.ndarray, queries, answers,
-                     alpha: float) -> np.ndarray:
+                     alpha: float | str, info: dict | None = None) -> np.ndarray:
     """log P(true code) per query when predicting field b after saccade q from its source field.
 
     With ``vf_map[q, b] = a``, the code of field b after saccade q is predicted from the code of
@@ -139,6 +190,8 @@ def retina_log_proba(world, train_obs, test_obs, vf_map: np.ndarray, queries, an
     t_src_code = np.where(a >= 0, c_train[np.repeat(i, n_f), np.maximum(a, 0)], k)
     t_out = c_train[np.repeat(j, n_f), b]
     group = s * n_f + b
+    # samples are transition-major; contiguous folds then hold whole stretches of scenes
+    alpha = _alpha(alpha, group, t_src_code, t_out, k, info)
     return pooled_log_proba(group, t_src_code, t_out, q_sacc * n_f + q_field, q_src_code, answers,
                             k, alpha)
 

@@ -60,8 +60,13 @@ def scored_steps(ds: Dataset) -> tuple[np.ndarray | None, np.ndarray | None, int
     return None, None, 0
 
 
-def score(ds: Dataset, outputs: dict[str, Any], alpha: float, cache: dict) -> dict[str, Any]:
-    """All metrics of one run's validated outputs."""
+def score(ds: Dataset, outputs: dict[str, Any], alpha: float | str, cache: dict) -> dict[str, Any]:
+    """All metrics of one run's validated outputs.
+
+    ``alpha`` smooths the implied predictors: a number, or ``"heldout"`` to choose it per model
+    (the method's and the marginal's, each on held-out train samples), reported as ``alpha``
+    and ``marginal_alpha``.
+    """
     world = ds.world
     _fill(ds, cache)
     if "answers" not in cache:
@@ -83,8 +88,10 @@ def score(ds: Dataset, outputs: dict[str, Any], alpha: float, cache: dict) -> di
         train_obs, test_obs = _camera_order(ds, cache)
         shape = (len(world.commands), world.n_fields)
         if "marginal_ll" not in cache:
+            info: dict = {}
             cache["marginal_ll"] = metrics.mean_log_likelihood(retina_log_proba(
-                world, train_obs, test_obs, np.full(shape, -1), queries, answers, alpha))
+                world, train_obs, test_obs, np.full(shape, -1), queries, answers, alpha, info))
+            cache["marginal_alpha"] = info["alpha"]
         vf = outputs.get("visual_field_map")
         true_map = world.visual_field_map()
         if vf is not None:
@@ -97,25 +104,33 @@ def score(ds: Dataset, outputs: dict[str, Any], alpha: float, cache: dict) -> di
             lp = outputs["log_proba"][np.arange(len(queries)), answers]
             m["predictor"] = "method"
         else:
+            info = {}
             lp = retina_log_proba(world, train_obs, test_obs,
                                   vf if vf is not None else np.full(shape, -1), queries, answers,
-                                  alpha)
+                                  alpha, info)
             m["predictor"] = "implied by the visual-field map"
+            m["alpha"] = info["alpha"]
     else:
         if "marginal_ll" not in cache:
             zeros = np.zeros(len(train_obs), np.int64)
+            info = {}
             cache["marginal_ll"] = metrics.mean_log_likelihood(implied_log_proba(
-                world, train_obs, zeros, np.zeros(len(test_obs), np.int64), queries, answers, alpha))
+                world, train_obs, zeros, np.zeros(len(test_obs), np.int64), queries, answers, alpha,
+                info))
+            cache["marginal_alpha"] = info["alpha"]
         if "log_proba" in outputs:
             lp = outputs["log_proba"][np.arange(len(queries)), answers]
             m["predictor"] = "method"
         else:
+            info = {}
             lp = implied_log_proba(world, train_obs, outputs["labels_train"],
-                                   outputs["labels_test"], queries, answers, alpha)
+                                   outputs["labels_test"], queries, answers, alpha, info)
             m["predictor"] = "implied by the labels"
+            m["alpha"] = info["alpha"]
     ll = metrics.mean_log_likelihood(lp)
     m["nll_nats"] = -ll
     m["marginal_nll_nats"] = -cache["marginal_ll"]
+    m["marginal_alpha"] = cache["marginal_alpha"]
     m["bits_gained"] = metrics.bits_gained(ll, cache["marginal_ll"])
     return m
 

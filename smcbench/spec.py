@@ -21,7 +21,7 @@ from .worlds import WORLDS, World
 #: mixed into the seed that draws per-seed parameters (independent of the simulation's streams)
 PER_SEED_TAG = 0x9E75EED
 
-EVALUATION_DEFAULTS = {"alpha": 0.5, "time_limit_s": 1800, "memory_limit_mb": 8192,
+EVALUATION_DEFAULTS = {"alpha": "heldout", "time_limit_s": 1800, "memory_limit_mb": 8192,
                        "threads": 1, "seeds": [0, 1, 2, 3, 4]}
 
 
@@ -177,6 +177,17 @@ def resolve(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None
 
 def _coerce_eval(key: str, value: Any) -> Any:
     default = EVALUATION_DEFAULTS[key]
+    if key == "alpha":   # a fixed smoothing strength, or "heldout" (chosen per model)
+        if value == "heldout":
+            return value
+        try:
+            alpha = float(value)
+        except (TypeError, ValueError):
+            alpha = -1.0
+        if not alpha > 0:
+            raise SpecError(f"evaluation setting 'alpha' expects a positive number or 'heldout', "
+                            f"got {value!r}")
+        return alpha
     try:
         if isinstance(default, list):
             return [int(v) for v in str(value).split(",")] if isinstance(value, str) else list(value)

@@ -84,3 +84,36 @@ def test_environment_predictability_vanishes_on_noise():
                        "visual_field_map": ds.world.visual_field_map()}, 0.5, {})
         vals[name] = m["env_predictability_bits"]
     assert vals["retina"] > 0.2 and vals["retina-noise"] < 0.05, vals
+
+
+def test_heldout_alpha_follows_the_data():
+    from smcbench.predictor import ALPHA_GRID, heldout_alpha
+    rng = np.random.default_rng(3)
+    n = 20_000
+    g = rng.integers(0, 5, n)
+    x = np.zeros(n, np.int64)
+    determined = heldout_alpha(g, x, g * 2, 10)             # outcome fixed by the group
+    assert determined == ALPHA_GRID[0]
+    # each block of the samples sees outcomes the others never do: heavy smoothing wins
+    drifting = np.repeat(np.arange(5), n // 5) * 2 + rng.integers(0, 2, n)
+    assert heldout_alpha(np.zeros(n, np.int64), x, drifting, 10) >= 10
+    assert heldout_alpha(g, x, drifting, 10) == heldout_alpha(g, x, drifting, 10)  # deterministic
+
+
+def test_heldout_alpha_removes_the_fixed_alpha_artefact_on_little_data():
+    """With 10k steps some walls are never seen in training: a fixed alpha of 0.5 made random
+    labels gain more than a bit over the marginal (thin counts = flatter predictions); alpha
+    chosen per model on held-out train blocks leaves random labels near zero and the truth far
+    above them."""
+    from smcbench.scoring import reference_outputs
+    spec = resolve("wall-lowdata", {"test_steps": 20_000, "n_queries": 4000})
+    ds = in_memory(spec, 0)
+    fixed, tuned = {}, {}
+    for ref in ("@truth", "@chance"):
+        out = reference_outputs(ref, ds, 0)
+        fixed[ref] = score(ds, out, 0.5, {})["bits_gained"]
+        tuned[ref] = score(ds, out, "heldout", {})
+    assert fixed["@chance"] > 0.8, fixed                      # the artefact, as it was
+    assert abs(tuned["@chance"]["bits_gained"]) < 0.3, tuned
+    assert tuned["@truth"]["bits_gained"] > tuned["@chance"]["bits_gained"] + 1.0, tuned
+    assert tuned["@chance"]["marginal_alpha"] > 1.0           # the marginal wants heavy smoothing
