@@ -39,6 +39,24 @@ def _libc():
         return None
 
 
+PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent() -> bool:
+    """Have the kernel kill this process (SIGKILL) when the evaluator that started it dies.
+
+    Without it, a method whose evaluator was interrupted (Ctrl-C, a killed job, a lost Dask
+    worker) would run on, unwatched by any time limit.
+    """
+    import signal
+    libc = _libc()
+    parent = os.getppid()
+    ok = bool(libc) and libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+    if os.getppid() != parent:      # the evaluator died before the request took effect
+        os._exit(1)
+    return ok
+
+
 def protect_parent() -> bool:
     """Make this process non-dumpable (its memory unreadable to non-ptracing processes)."""
     libc = _libc()

@@ -56,6 +56,8 @@ def _child_main(reply_fd: int) -> None:
     stage = "receive"
     reply = os.fdopen(reply_fd, "wb")
     try:
+        from smcbench.isolation import die_with_parent
+        die_with_parent()
         job = pickle.load(sys.stdin.buffer)
         sys.stdin.close()
         stage = "confine"

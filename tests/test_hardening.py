@@ -158,3 +158,52 @@ def test_concurrent_evaluate_processes_share_one_results_folder(tmp_path):
         assert p.wait() == 0, p.stderr.read()
     recs = list(iter_records(tmp_path / "res"))
     assert len(recs) == 3 * 3 * 2 and not list(tmp_path.rglob(".*.tmp"))
+
+
+def test_a_method_dies_with_its_evaluator(tmp_path):
+    """Killing the evaluator mid-run (Ctrl-C, a killed job) must not leave the method running."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+    bad = Path(__file__).with_name("methods_bad.py")
+    script = (
+        "import numpy as np\n"
+        "from smcbench.sandbox import run_method\n"
+        "from smcbench.tasks import Observations\n"
+        "o = Observations(np.arange(10), np.zeros(10, np.int64), np.zeros((10, 1)), np.zeros((10, 1)),"
+        " np.zeros((10, 1)))\n"
+        f"run_method({str(bad) + ':Sleeps'!r}, {{}}, 0, 2, {{'train': o, 'test': o}}, 600, 0)\n")
+    ev = subprocess.Popen([sys.executable, "-c", script], cwd=tmp_path)
+    deadline = time.monotonic() + 60
+
+    def children() -> list[int]:
+        out = subprocess.run(["pgrep", "-f", "_child_main"], capture_output=True, text=True).stdout
+        mine = []
+        for pid in map(int, out.split()):
+            try:
+                status = Path(f"/proc/{pid}/status").read_text()
+            except OSError:
+                continue
+            if f"PPid:\t{ev.pid}\n" in status:
+                mine.append(pid)
+        return mine
+
+    kids: list[int] = []
+    while not kids and time.monotonic() < deadline:
+        time.sleep(0.2)
+        kids = children()
+    assert kids, "the method's child never started"
+    time.sleep(1.0)                                   # let it reach fit() and sleep there
+    ev.send_signal(signal.SIGKILL)
+    ev.wait()
+    for _ in range(50):
+        if not any(Path(f"/proc/{pid}").exists() and "State:\tZ" not in
+                   Path(f"/proc/{pid}/status").read_text(errors="ignore") for pid in kids):
+            break
+        time.sleep(0.1)
+    else:
+        for pid in kids:
+            os.kill(pid, signal.SIGKILL)
+        pytest.fail("the method's process outlived its evaluator")
