@@ -198,3 +198,45 @@ def test_missing_matplotlib_is_one_clear_error(wall_method, tmp_path, monkeypatc
 def test_importing_plot_does_not_import_matplotlib():
     code = "import sys, smcbench.plot; assert 'matplotlib' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+# -- the challenge figures -----------------------------------------------------------------------
+CHALLENGE_SMALL = {
+    "wall-lowdata": {**SMALL["wall"], "train_steps": 2000, "episode_steps": 1000},
+    "wall": SMALL["wall"],
+    "wall-unknown-k": SMALL["wall"],
+    "objects": SMALL["objects"],
+    "objects-local": SMALL["objects"],
+    "objects-noisy": SMALL["objects"],
+    "retina": SMALL["retina"],
+    "retina-naive": SMALL["retina"],
+    "retina-noise": SMALL["retina-noise"],
+    "retina-naive-noise": SMALL["retina-noise"],
+}
+
+
+def test_challenge_figures_small(tmp_path, monkeypatch):
+    """Every challenge figure is drawn (a valid, non-blank PNG) from small instances."""
+    monkeypatch.setenv("SMCBENCH_DATA", str(tmp_path / "data"))
+    paths = plot.plot_challenges(tmp_path / "figs", overrides=CHALLENGE_SMALL, n_states=60)
+    assert [p.name for p in paths] == list(plot.CHALLENGE_FIGURES)
+    for p in paths:
+        check_png(p)
+
+
+def test_challenge_statistics(tmp_path):
+    """The numbers the challenge figures print: a local walk covers part of the first scene,
+    noise makes every reading a new state, true retina pairs carry the most information."""
+    root = tmp_path / "data"
+    full = smcbench.load("objects", 0, overrides=SMALL["objects"], root=root)
+    local = smcbench.load("objects-local", 0, overrides=SMALL["objects"], root=root)
+    noisy = smcbench.load("objects-noisy", 0, overrides=SMALL["objects"], root=root)
+    assert (plot._first_scene_coverage(full)[0] > 0).all()
+    assert 0 < (plot._first_scene_coverage(local)[0] > 0).mean() < 1
+    assert all(v == 1.0 for c, v in plot._known_fraction(full).items() if c > 0)
+    assert max(plot._known_fraction(noisy).values()) == 0.0
+    assert plot._known_fraction(noisy, clean=True)[1] == 1.0
+    retina = smcbench.load("retina-noise", 0, overrides=SMALL["retina-noise"], root=root)
+    s = plot._retina_statistics(retina)
+    assert s["accuracy"] == 1.0
+    assert s["ratio"][s["true"]].min() > 0.5 > s["ratio"][~s["true"]].max()
