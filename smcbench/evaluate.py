@@ -20,13 +20,14 @@ from __future__ import annotations
 import datetime as _dt
 import shlex
 import sys
+from concurrent.futures import Executor
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 from scipy.special import logsumexp
 
-from .dataset import Dataset, in_memory
+from .dataset import Dataset
 from .methods import MethodSpec, code_hash, code_location, resolve_class, scorer_hash
 from .scoring import REFERENCES, _fill, reference_outputs, score
 from .records import SCHEMA, seal, write_record
@@ -215,48 +216,78 @@ def parse_seeds(text: str) -> list[int]:
     return sorted(set(out))
 
 
-def evaluate(method: str | MethodSpec, dataset: str | DatasetSpec, seeds: Iterable[int] = (0,),
+def evaluate(method: str | MethodSpec,
+             dataset: str | DatasetSpec | Sequence[str | DatasetSpec], seeds: Iterable[int] = (0,),
              tracks: Sequence[str] = TRACKS, results: Path | None = None,
              overrides: dict | None = None, private_seed: bool = False, limits: dict | None = None,
              command: str | None = None,
-             progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
-    """Evaluate a method on every seed and track of one dataset; write and return the records.
+             progress: Callable[[str], None] | None = None, jobs: int = 1,
+             executor: str | Executor = "process",
+             scheduler: str | None = None) -> list[dict[str, Any]]:
+    """Evaluate a method on every seed and track of a dataset (or of several datasets); write
+    and return the records, in (dataset, seed, track) order.
 
-    ``private_seed=True`` simulates the whole instance in memory from fresh random seeds and never
-    writes it to disk; the seeds are recorded once the predictions are in.
+    The runs are independent tasks (:func:`smcbench.executors.run_task`) run by ``executor``:
+    ``"process"`` (``jobs`` local processes; one job runs in this process), ``"thread"``, ``"dask"``
+    (the workers of the cluster whose scheduler is at ``scheduler``), or an ``Executor`` given
+    as is.  Each worker generates the instances it needs; each record comes back here and is
+    written once.  ``private_seed=True`` simulates the whole instance in memory from fresh random
+    seeds and never writes it to disk; the seeds are recorded once the predictions are in.
     """
+    from .executors import make_executor
     say = progress or (lambda msg: None)
     mspec = method if isinstance(method, MethodSpec) else MethodSpec(method)
-    if mspec.name not in REFERENCES:
-        resolve_class(mspec.name)  # fail early, in this process, on a bad name
-    spec = dataset if isinstance(dataset, DatasetSpec) else resolve(dataset, overrides)
+    # fail early, in this process, on a bad name; the workers must find the same code
+    code = scorer_hash() if mspec.name in REFERENCES else code_hash(resolve_class(mspec.name))
+    items = list(dataset) if isinstance(dataset, (list, tuple)) else [dataset]
+    specs = [d if isinstance(d, DatasetSpec) else resolve(d, overrides) for d in items]
     for t in tracks:
         if t not in TRACKS:
             raise ValueError(f"unknown track {t!r} (known: {', '.join(TRACKS)})")
     command = command if command is not None else shlex.join(["smcbench", *sys.argv[1:]])
-    out = []
-    for seed in seeds:
-        if private_seed:
-            import secrets
-            instance_seed, test_seed = secrets.randbits(63), secrets.randbits(63)
-            ds = in_memory(spec, instance_seed, test_seed=test_seed)
-        else:
-            ds = load_spec(spec, seed)
-        cache: dict = {}
-        for track in tracks:
-            say(f"{spec.name} seed {seed} {track}: {mspec.label}")
-            rec = run_one(mspec, ds, track, seed, command, limits, cache,
-                          protect=[Path(results)] if results is not None else None)
-            if private_seed:
-                rec = dict(rec)
-                rec["dataset"] = dict(rec["dataset"], private_seed=ds.test_seed,
-                                      private_instance_seed=ds.seed)
-                rec = seal(rec)
-            if results is not None:
-                write_record(Path(results), rec)
-            if rec["status"] != "ok":
-                say(f"  error: {rec['error']['message']}")
-            out.append(rec)
+    pool = executor if isinstance(executor, Executor) else make_executor(executor, jobs, scheduler)
+    try:
+        return _evaluate_on(pool, mspec, code, specs, list(seeds), list(tracks), results,
+                            private_seed, limits, command, say)
+    finally:
+        if pool is not executor:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], seeds: list[int],
+                 tracks: list[str], results: Path | None, private_seed: bool,
+                 limits: dict | None, command: str, say: Callable[[str], None]) -> list[dict]:
+    """:func:`evaluate`'s submitting side: prepare the instances, run, write as records come."""
+    import secrets
+    from . import executors as ex
+    instances = [(spec, seed) for spec in specs for seed in seeds]
+    content: list[str | None] = [None] * len(instances)
+    private: list[dict | None] = [None] * len(instances)
+    if private_seed:
+        private = [{"instance_seed": secrets.randbits(63), "test_seed": secrets.randbits(63)}
+                   for _ in instances]
+    else:  # generated where they are used; the hash each task must find is the first one's
+        for i, info, exc in ex.completed(pool, ex.prepare_instance,
+                                         [ex.instance_task(s, seed) for s, seed in instances]):
+            if exc is not None:
+                raise exc
+            content[i] = info["content_sha256"]
+    protect = [str(Path(results).resolve())] if results is not None else []
+    tasks = [ex.run_description(mspec, spec, seed, track, code_sha256=code,
+                                content_sha256=content[i], command=command, limits=limits,
+                                protect=protect, private=private[i])
+             for i, (spec, seed) in enumerate(instances) for track in tracks]
+    out: list[dict | None] = [None] * len(tasks)
+    for i, rec, exc in ex.completed(pool, ex.run_task, tasks):
+        if exc is not None:
+            rec = ex.failure_record(tasks[i], ex.one_line(exc))
+        if results is not None:
+            write_record(Path(results), rec)
+        t = tasks[i]
+        say(f"{t['spec']['name']} seed {t['seed']} {t['track']}: {mspec.label}")
+        if rec["status"] != "ok":
+            say(f"  error: {rec['error']['message']}")
+        out[i] = rec
     return out
 
 

@@ -4,20 +4,22 @@ It generates every standard dataset instance (checking each against its pinned c
 runs every baseline and the reference rows on every instance for every seed in both tracks,
 writes the records into ``results/``, and renders ``leaderboard.md``.  A record that already
 exists for the same method code hash and dataset content hash is kept, not recomputed; one that
-failed is retried.  Runs are independent tasks executed by a ``concurrent.futures`` executor
-(threads locally: the work happens in each method's own child process).
+failed is retried.  Instances and runs are independent tasks executed by a
+``concurrent.futures`` executor (:mod:`smcbench.executors`): local processes by default, or the
+workers of a Dask cluster; each worker generates the instances it uses, and the records come
+back here, where each is written once.
 """
 from __future__ import annotations
 
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from .evaluate import REFERENCES, TRACKS, load_spec, run_one
-from .generate import generate, instance_dir, read_manifest
+from . import executors as ex
+from .evaluate import REFERENCES, TRACKS
 from .leaderboard import write_leaderboard
 from .methods import MethodSpec, code_hash, resolve_class, scorer_hash
 from .records import RecordError, read_record, record_path, write_record
@@ -78,27 +80,59 @@ def reproduce(results: Path = Path("results"), leaderboard: Path = Path("leaderb
               quick: bool = False, jobs: int = 2, force: bool = False,
               methods: tuple[str, ...] = BASELINES, seeds: tuple[int, ...] | None = None,
               readme: Path | None = None,
-              progress: Callable[[str], None] | None = None) -> dict[str, int]:
-    """Generate, evaluate what is missing, render; return counts of kept/run/failed records."""
+              progress: Callable[[str], None] | None = None, executor: str | Executor = "process",
+              scheduler: str | None = None) -> dict[str, int]:
+    """Generate, evaluate what is missing, render; return counts of kept/run/failed records.
+
+    ``executor``: ``"process"`` (``jobs`` local processes), ``"thread"``, ``"dask"`` (the workers
+    of the cluster whose scheduler is at ``scheduler``), or an ``Executor`` given as is.
+    """
     say = progress or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    pool = executor if isinstance(executor, Executor) else ex.make_executor(executor, jobs, scheduler)
+    try:
+        for warning in getattr(pool, "warnings", []):
+            say(f"[reproduce] warning: {warning}")
+        return _reproduce_on(pool, results, leaderboard, quick, force, methods, seeds, readme, say)
+    finally:
+        if pool is not executor:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool, force: bool,
+                  methods: tuple[str, ...], seeds: tuple[int, ...] | None, readme: Path | None,
+                  say: Callable[[str], None]) -> dict[str, int]:
     specs = _quick_specs() if quick else [resolve(n) for n in standard_names()]
     seeds = seeds if seeds is not None else ((0,) if quick else SEEDS)
     all_methods = [MethodSpec(m) for m in (*REFERENCES, *methods)]
     codes = {m.name: _expected_code_hash(m) for m in all_methods}
-    # 1. data: generate (or find) and check every instance
+    where = ex.executor_label(pool)
+    # 1. data: generate (or find) and check every instance, where the runs will use it
     content: dict[tuple[str, int], str] = {}
+    instances = [(spec, seed) for spec in specs for seed in seeds]
+    unprepared = 0
     t0 = time.perf_counter()
-    for spec in specs:
-        for seed in seeds:
-            folder = generate(spec, seed, out=instance_dir(spec, seed))
-            content[(spec.name, seed)] = read_manifest(folder)["content_sha256"]
+    for i, info, exc in ex.completed(pool, ex.prepare_instance,
+                                     [ex.instance_task(s, seed) for s, seed in instances]):
+        spec, seed = instances[i]
+        if exc is not None:
+            unprepared += 1
+            say(f"[reproduce] error: {spec.name} s{seed}: {ex.one_line(exc)}")
+            continue
+        content[(spec.name, seed)] = info["content_sha256"]
+        if info["pinned"] and info["pinned"] != info["content_sha256"]:
+            say(f"[reproduce] warning: {spec.name} s{seed} on {info['host']}: content "
+                f"{info['content_sha256'][:16]} differs from the pinned {info['pinned'][:16]} "
+                f"(other numpy/CPU?); results will not match the leaderboard's instances")
     say(f"[reproduce] {len(content)} dataset instances ready ({time.perf_counter() - t0:.0f} s)")
     # 2. which runs are missing
-    tasks, kept = [], 0
+    tasks, kept, skipped = [], 0, 0
     for spec in specs:
         for seed in seeds:
             for track in TRACKS:
                 for m in all_methods:
+                    if (spec.name, seed) not in content:
+                        skipped += 1
+                        continue
                     probe = {"method": {"name": m.name, "params": m.params, "label": m.label},
                              "dataset": {"name": spec.name, "private_seed": None},
                              "track": track, "seed": seed}
@@ -107,32 +141,32 @@ def reproduce(results: Path = Path("results"), leaderboard: Path = Path("leaderb
                         kept += 1
                     else:
                         tasks.append(Task(m, spec, seed, track))
-    say(f"[reproduce] {kept} records current, {len(tasks)} to run with {jobs} job(s)")
-    # 3. run them
-    failed = 0
+    say(f"[reproduce] {kept} records current, {len(tasks)} to run on {where}")
+    # 3. run them; the records come back here and are written once each
+    cmd = "smcbench reproduce" + (" --quick" if quick else "")
+    protect = [str(Path(results).resolve())]
+    described = [ex.run_description(t.method, t.spec, t.seed, t.track, code_sha256=codes[t.method.name],
+                                    content_sha256=content[(t.spec.name, t.seed)], command=cmd,
+                                    protect=protect) for t in tasks]
+    failed = skipped
     done = 0
     t0 = time.perf_counter()
-
-    def work(task: Task) -> dict:
-        ds = load_spec(task.spec, task.seed)
-        cmd = "smcbench reproduce" + (" --quick" if quick else "")
-        return run_one(task.method, ds, task.track, task.seed, command=cmd, protect=[results])
-
-    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-        futures = {pool.submit(work, t): t for t in tasks}
-        for fut in as_completed(futures):
-            task = futures[fut]
-            rec = fut.result()
-            write_record(results, rec)
-            done += 1
-            if rec["status"] != "ok":
-                failed += 1
-                note = f"error: {rec['error']['message']}"
-            else:
-                m = rec["metrics"]
-                note = (f"ARI {m['ari']:.3f}" if m.get("ari") is not None else
-                        f"VF {m.get('visual_field_accuracy') or 0:.3f}") + f", {m['bits_gained']:+.2f} bits"
-            say(f"[{done}/{len(tasks)} {time.perf_counter() - t0:.0f} s] {task.describe()}: {note}")
+    for i, rec, exc in ex.completed(pool, ex.run_task, described):
+        task = tasks[i]
+        if exc is not None:
+            rec = ex.failure_record(described[i], ex.one_line(exc))
+        write_record(results, rec)
+        done += 1
+        if rec["status"] != "ok":
+            failed += 1
+            note = f"error: {rec['error']['message']}"
+        else:
+            m = rec["metrics"]
+            note = (f"ARI {m['ari']:.3f}" if m.get("ari") is not None else
+                    f"VF {m.get('visual_field_accuracy') or 0:.3f}") + f", {m['bits_gained']:+.2f} bits"
+        say(f"[{done}/{len(tasks)} {time.perf_counter() - t0:.0f} s] {task.describe()}: {note}")
+    if skipped:
+        say(f"[reproduce] {skipped} runs not attempted: {unprepared} instance(s) could not be prepared")
     write_leaderboard(results, leaderboard, readme=readme, variants=quick)
     say(f"[reproduce] wrote {leaderboard}")
     return {"kept": kept, "run": len(tasks), "failed": failed}
