@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +42,28 @@ def summary_table(records: list[dict]) -> str:
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)
 
 
+def _executor_options(args: argparse.Namespace, default_jobs: int) -> dict:
+    """``--executor``, ``--jobs``, ``--scheduler`` as keyword arguments (checked by
+    :func:`smcbench.executors.make_executor`, but for an explicit ``--jobs`` with dask)."""
+    if args.executor == "dask" and args.jobs is not None:
+        from .cli import CLIError
+        raise CLIError("--jobs does not apply to --executor dask: the cluster's workers set the "
+                       "parallelism (dask worker ... --nworkers N)")
+    return {"executor": args.executor, "jobs": default_jobs if args.jobs is None else args.jobs,
+            "scheduler": args.scheduler}
+
+
+@contextmanager
+def _executor_errors():
+    """Executor errors (no dask, unreachable scheduler) as one-line CLI errors."""
+    from .cli import CLIError
+    from .executors import ExecutorError, TaskError
+    try:
+        yield
+    except (ExecutorError, TaskError) as exc:
+        raise CLIError(str(exc)) from None
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from .evaluate import TRACKS, evaluate, parse_seeds
     from .methods import MethodSpec, parse_params
@@ -60,13 +83,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.memory_limit is not None:
         limits["memory_limit_mb"] = args.memory_limit
     method = MethodSpec(args.method, parse_params(args.param))
+    run_on = _executor_options(args, default_jobs=1)
     say = None if args.quiet else stderr_progress("evaluate")
-    records = []
-    for name in names:
-        records += evaluate(method, name, seeds=seeds, tracks=tracks,
-                            results=Path(args.results) if args.results else None,
-                            overrides=overrides, private_seed=args.private_seed, limits=limits,
-                            progress=say)
+    with _executor_errors():
+        records = evaluate(method, names, seeds=seeds, tracks=tracks,
+                           results=Path(args.results) if args.results else None,
+                           overrides=overrides, private_seed=args.private_seed, limits=limits,
+                           progress=say, **run_on)
     if args.json:
         for r in records:
             print(json.dumps(r, sort_keys=True))
@@ -97,8 +120,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     else:
         root, out = Path(args.results or "results"), Path(args.out or "leaderboard.md")
         readme = Path("README.md") if Path("README.md").exists() and args.results is None else None
-    counts = reproduce(root, out, quick=args.quick, jobs=args.jobs, force=args.force,
-                       readme=readme)
+    run_on = _executor_options(args, default_jobs=2)
+    with _executor_errors():
+        counts = reproduce(root, out, quick=args.quick, force=args.force, readme=readme, **run_on)
     print(f"{out}: {counts['kept']} records kept, {counts['run']} run, {counts['failed']} failed")
     return 0 if counts["failed"] == 0 else 1
 
@@ -109,6 +133,28 @@ def cmd_plot(args: argparse.Namespace) -> int:
                          seed=args.seed):
         print(path)
     return 0
+
+
+EXECUTOR_HELP = """\
+where the runs happen: each (method, dataset instance, seed, track) is an independent task.
+--executor process (default) runs them in --jobs local processes (--jobs 1: in this process);
+--executor dask runs them on the workers of a Dask cluster (pip install 'smcbench[dask]'):
+start `dask scheduler` on one machine and `dask worker tcp://HOST:8786 --nworkers N
+--nthreads 1` on each, then pass --scheduler tcp://HOST:8786 (or a --scheduler-file JSON).
+Every worker generates the instances it needs into its own $SMCBENCH_DATA and checks them
+against the content hash expected here; the records come back and are written here. A
+method named by a file must be at the same path on every worker (or installed)."""
+
+
+def _add_executor_options(s, default_jobs: int) -> None:
+    g = s.add_argument_group("parallel runs", EXECUTOR_HELP)
+    g.add_argument("--jobs", type=int, metavar="N",
+                   help=f"local parallel runs (default {default_jobs}; not with --executor dask)")
+    g.add_argument("--executor", default="process", metavar="KIND",
+                   help="process (default), thread, or dask")
+    g.add_argument("--scheduler", metavar="ADDRESS",
+                   help="the Dask scheduler, tcp://HOST:8786 or a scheduler file "
+                        "(with --executor dask)")
 
 
 def register(sub) -> None:
@@ -124,10 +170,10 @@ def register(sub) -> None:
                        "references on 5 seeds in both tracks, render the leaderboard (resumes)")
     s.add_argument("--quick", action="store_true",
                    help="a small version (tiny datasets, one seed) into .smcbench-quick/")
-    s.add_argument("--jobs", type=int, default=2, help="runs in parallel (default 2)")
     s.add_argument("--force", action="store_true", help="recompute every record")
     s.add_argument("--results", metavar="DIR", help="records folder (default results/)")
     s.add_argument("--out", metavar="FILE", help="leaderboard file (default leaderboard.md)")
+    _add_executor_options(s, default_jobs=2)
     s.set_defaults(func=cmd_reproduce)
 
     s = sub.add_parser("plot", help="write the paper's figures as PNG files")
@@ -159,4 +205,5 @@ def register(sub) -> None:
     s.add_argument("--memory-limit", type=int, metavar="MB", help="per-run memory limit (MiB)")
     s.add_argument("--json", action="store_true", help="print the records as JSON lines")
     s.add_argument("--quiet", action="store_true")
+    _add_executor_options(s, default_jobs=1)
     s.set_defaults(func=cmd_evaluate)
