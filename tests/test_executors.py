@@ -1,0 +1,218 @@
+"""Runs as tasks: local processes and a Dask cluster give the same records; options fail in one line."""
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+import socket
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+
+import pytest
+
+from smcbench import executors as ex
+from smcbench.evaluate import TRACKS, evaluate
+from smcbench.generate import verify
+from smcbench.methods import MethodSpec
+from smcbench.records import iter_records, read_record, write_record
+from smcbench.reproduce import reproduce
+from smcbench.spec import resolve
+
+from conftest import SMALL, run_cli
+
+BAD = str(Path(__file__).with_name("methods_bad.py"))
+FAST = {"time_limit_s": 60, "memory_limit_mb": 2048}
+#: what legitimately differs from one run to the next (the digest covers them)
+PER_RUN = ("timing", "date", "digest")
+GRID_METHODS = ("@truth", "@chance", "spectral")
+
+
+def _grid():
+    return [resolve(name, SMALL[name]) for name in ("wall", "objects", "retina")]
+
+
+def _records(root: Path) -> dict[str, dict]:
+    out = {}
+    for path, rec in iter_records(root):
+        out[str(path.relative_to(root))] = {k: v for k, v in rec.items() if k not in PER_RUN}
+    return out
+
+
+def _assert_same(a: dict[str, dict], b: dict[str, dict]) -> None:
+    assert sorted(a) == sorted(b)
+    for key in a:
+        assert a[key] == b[key], key
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """Two Dask worker processes on loopback, with a data folder of their own."""
+    distributed = pytest.importorskip("distributed")
+    data = tmp_path_factory.mktemp("worker-data")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None,
+                                  # dashboard off; its HTTP server on a free loopback port
+                                  scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                  silence_logs=logging.ERROR,
+                                  env={"SMCBENCH_DATA": str(data)}) as c:
+        yield c.scheduler_address, data
+
+
+def _evaluate_grid(pool, results: Path) -> None:
+    for method in GRID_METHODS:
+        recs = evaluate(method, _grid(), seeds=[0], tracks=TRACKS, results=results, limits=FAST,
+                        command="test", executor=pool)
+        assert [r["status"] for r in recs] == ["ok"] * 6, [r.get("error") for r in recs]
+
+
+def test_a_dask_cluster_gives_the_records_of_local_processes(cluster, tmp_path, monkeypatch):
+    address, worker_data = cluster
+    here = tmp_path / "submitter-data"
+    monkeypatch.setenv("SMCBENCH_DATA", str(here))
+    local = ex.make_executor("process", jobs=2)
+    try:
+        _evaluate_grid(local, tmp_path / "local")
+    finally:
+        local.shutdown()
+    assert len(list(here.iterdir())) == 3              # the local run generated here ...
+    remote = ex.make_executor("dask", scheduler=address)
+    try:
+        assert "2 worker(s)" in ex.executor_label(remote) and not remote.warnings
+        shutil.rmtree(here)
+        _evaluate_grid(remote, tmp_path / "dask")
+    finally:
+        remote.shutdown()
+    assert not here.exists()                            # ... the cluster's run on its workers
+    assert sorted(p.name for p in worker_data.iterdir()) == sorted(
+        f"{s.instance_name}-s0" for s in _grid())
+    a, b = _records(tmp_path / "local"), _records(tmp_path / "dask")
+    assert len(a) == len(GRID_METHODS) * 3 * len(TRACKS)
+    _assert_same(a, b)     # scores, output-derived metrics, content and code hashes, isolation
+
+
+def test_reproduce_on_a_dask_cluster_writes_the_same_records_and_leaderboard(cluster, tmp_path):
+    address, _ = cluster
+    quiet = lambda msg: None  # noqa: E731
+    local = reproduce(tmp_path / "local" / "results", tmp_path / "local" / "lb.md", quick=True,
+                      methods=(), jobs=2, progress=quiet)
+    remote = reproduce(tmp_path / "dask" / "results", tmp_path / "dask" / "lb.md", quick=True,
+                       methods=(), executor="dask", scheduler=address, progress=quiet)
+    assert local == remote and local["failed"] == 0 and local["run"] > 0
+    _assert_same(_records(tmp_path / "local" / "results"), _records(tmp_path / "dask" / "results"))
+    assert (tmp_path / "local" / "lb.md").read_bytes() == (tmp_path / "dask" / "lb.md").read_bytes()
+    again = reproduce(tmp_path / "dask" / "results", tmp_path / "dask" / "lb.md", quick=True,
+                      methods=(), executor="dask", scheduler=address, progress=quiet)
+    assert again["kept"] == local["run"] and again["run"] == 0      # resumes by code + content
+
+
+def test_two_workers_generating_one_instance_at_once_agree(tmp_path, monkeypatch):
+    monkeypatch.setenv("SMCBENCH_DATA", str(tmp_path))
+    task = ex.instance_task(resolve("wall", SMALL["wall"]), 3)
+    with ProcessPoolExecutor(2, mp_context=get_context("spawn")) as pool:
+        infos = list(pool.map(ex.prepare_instance, [task, task]))
+    assert infos[0]["content_sha256"] == infos[1]["content_sha256"]
+    (folder,) = list(tmp_path.iterdir())
+    assert verify(folder)["content_sha256"] == infos[0]["content_sha256"]
+    assert not list(folder.glob(".*.tmp"))
+
+
+def _task(method="@truth", **kw):
+    spec = resolve("wall", SMALL["wall"])
+    info = ex.prepare_instance(ex.instance_task(spec, 0))
+    args = dict(content_sha256=info["content_sha256"], command="test", limits=FAST)
+    args.update(kw)
+    if "code_sha256" not in args:
+        args["code_sha256"] = ex._code_sha256(method)
+    return ex.run_description(MethodSpec(method), spec, 0, "known-k", **args)
+
+
+def test_a_worker_refuses_other_data_or_other_code():
+    with pytest.raises(ex.TaskError, match=r"on .*: dataset 'wall' seed 0 has content .* "
+                                           r"the submitter expects 0000000000000000"):
+        ex.run_task(_task(content_sha256="0" * 64))
+    with pytest.raises(ex.TaskError, match=r"method '@truth' has code hash .* submitter's is 1111"):
+        ex.run_task(_task(code_sha256="1" * 64))
+    with pytest.raises(ex.TaskError, match="importable on every worker"):
+        ex.run_task(_task(method="nope.py:Nothing", code_sha256=None))
+
+
+def test_a_task_that_did_not_come_back_has_an_error_record(tmp_path):
+    task = _task(content_sha256="0" * 64)
+    try:
+        ex.run_task(task)
+    except ex.TaskError as exc:
+        rec = ex.failure_record(task, ex.one_line(exc))
+    rec = read_record(write_record(tmp_path, rec))
+    assert rec["status"] == "error" and rec["error"]["stage"] == "worker"
+    assert "has content" in rec["error"]["message"] and "\n" not in rec["error"]["message"]
+    assert rec["dataset"]["instance"] == resolve("wall", SMALL["wall"]).instance_name
+
+
+def test_results_folder_missing_on_the_worker_is_not_protected(tmp_path):
+    task = _task(f"{BAD}:Good", protect=[str(tmp_path / "elsewhere" / "results")])
+    rec = ex.run_task(task)
+    assert rec["status"] == "ok", rec["error"]
+    assert not any(i.startswith("read-only") for i in rec["isolation"])
+    task["protect"] = [str(tmp_path)]
+    rec = ex.run_task(task)
+    assert rec["status"] == "ok"
+
+
+@pytest.mark.parametrize("kind, jobs, scheduler, needle", [
+    ("dusk", 1, None, "--executor 'dusk': expected one of process, thread, dask"),
+    ("process", 0, None, "--jobs 0: must be a whole number, at least 1"),
+    ("process", 2, "tcp://127.0.0.1:8786", "--scheduler needs --executor dask"),
+    ("dask", 1, None, "--executor dask needs --scheduler ADDRESS"),
+    ("dask", 1, "nonsense:::", "--scheduler nonsense:::: invalid address"),
+    ("dask", 1, "missing-file.json", "not a readable Dask scheduler file"),
+])
+def test_bad_executor_options_name_the_option(kind, jobs, scheduler, needle):
+    if kind == "dask" and scheduler:
+        pytest.importorskip("distributed")
+    with pytest.raises(ex.ExecutorError) as exc:
+        ex.make_executor(kind, jobs, scheduler)
+    assert needle in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_dask_executor_without_dask_names_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)     # import distributed -> ImportError
+    with pytest.raises(ex.ExecutorError) as exc:
+        ex.make_executor("dask", 1, "tcp://127.0.0.1:8786")
+    assert str(exc.value) == ("--executor dask needs the 'dask' extra: "
+                              "pip install 'smcbench[dask]'")
+
+
+def test_unreachable_scheduler_times_out_in_one_line(monkeypatch):
+    pytest.importorskip("distributed")
+    with socket.socket() as s:                                 # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    monkeypatch.setattr(ex, "CONNECT_TIMEOUT_S", 1.0)
+    t0 = time.perf_counter()
+    with pytest.raises(ex.ExecutorError, match=rf"--scheduler tcp://127.0.0.1:{port}: no Dask "
+                                               r"scheduler answered within 1 s$"):
+        ex.make_executor("dask", 1, f"tcp://127.0.0.1:{port}")
+    assert time.perf_counter() - t0 < 10
+
+
+def test_cli_executor_errors_are_one_line_and_help_documents_the_options():
+    for args, needle in [
+        (["reproduce", "--quick", "--scheduler", "tcp://h:8786"], "--scheduler needs --executor dask"),
+        (["evaluate", "--method", "@truth", "--dataset", "wall", "--executor", "dask", "--jobs", "2",
+          "--scheduler", "tcp://h:8786"], "--jobs does not apply to --executor dask"),
+    ]:
+        r = run_cli(*args)
+        assert r.returncode == 1 and needle in r.stderr and r.stderr.count("\n") == 1, r.stderr
+    for command in ("reproduce", "evaluate"):
+        text = run_cli(command, "--help").stdout
+        for option in ("--jobs N", "--executor KIND", "--scheduler ADDRESS", "dask worker"):
+            assert option in text, (command, option)
+
+
+def test_task_descriptions_are_plain_json():
+    task = _task()
+    assert json.loads(json.dumps(task)) == task
+    assert ex.spec_from_task(task).to_json() == task["spec"]
