@@ -128,9 +128,13 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from .plot import plot_all
-    for path in plot_all(Path(args.out), results_dir=Path(args.results) if args.results else None,
-                         seed=args.seed):
+    from .plot import plot_all, plot_challenges
+    if args.challenges:
+        paths = plot_challenges(Path(args.out), seed=args.seed)
+    else:
+        paths = plot_all(Path(args.out), results_dir=Path(args.results) if args.results else None,
+                         seed=args.seed)
+    for path in paths:
         print(path)
     return 0
 
@@ -181,6 +185,9 @@ def register(sub) -> None:
     s.add_argument("--results", default="results", metavar="DIR",
                    help="records for the difficulty sweep")
     s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--challenges", action="store_true",
+                   help="write the challenge datasets' figures (challenge-*.png: why the "
+                        "baselines fail) instead")
     s.set_defaults(func=cmd_plot)
 
     s = sub.add_parser("evaluate", help="score a method on datasets (ARI, log-likelihood)",
