@@ -740,6 +740,22 @@ def _class_names(n: int) -> list[str]:
     return ["background"] + [f"object {k}" for k in range(1, n)]
 
 
+def _recognised_bars(ax, classes: list[int], series: list[tuple[str, dict, str]],
+                     ylabel: str, title: str) -> None:
+    """Two bars per class (one per series: label, {class: fraction}, colour), values on top."""
+    x = np.arange(len(classes))
+    for off, (label, values, colour) in zip((-0.2, 0.2), series):
+        vals = [values.get(c, 0.0) for c in classes]
+        ax.bar(x + off, vals, 0.4, color=colour, label=label)
+        for xx, v in zip(x + off, vals):
+            ax.text(xx, v + 0.01, f"{v:.2f}", ha="center", fontsize=7)
+    ax.set_xticks(x, _class_names(max(classes) + 1))
+    ax.set_ylim(0, 1.12)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(loc="upper left", frameon=False)
+
+
 def objects_local_challenge(objects, local, path: str | Path) -> Path:
     """objects vs objects-local: the sensor positions the first scene visits (the baselines'
     differential method keeps only that scene's patches as states), with the objects outlined,
@@ -785,19 +801,11 @@ def objects_local_challenge(objects, local, path: str | Path) -> Path:
                 cb.set_label("visits of the position in scene 0")
         ax = axes[2]
         classes = sorted(set(known[0]) | set(known[1]))
-        x = np.arange(len(classes))
-        for off, ds, kn, colour in ((-0.2, objects, known[0], "tab:blue"),
-                                    (0.2, local, known[1], "tab:red")):
-            vals = [kn.get(c, 0.0) for c in classes]
-            ax.bar(x + off, vals, 0.4, color=colour, label=ds.name)
-            for xx, v in zip(x + off, vals):
-                ax.text(xx, v + 0.01, f"{v:.2f}", ha="center", fontsize=7)
-        ax.set_xticks(x, _class_names(max(classes) + 1))
-        ax.set_ylim(0, 1.12)
-        ax.set_ylabel("fraction of test steps whose patch is a state")
-        ax.set_title("test steps recognised (patch seen in scene 0); the rest\n"
-                     "fall back to the background's subgraph")
-        ax.legend(loc="upper left", frameon=False)
+        _recognised_bars(ax, classes, [(objects.name, known[0], "tab:blue"),
+                                       (local.name, known[1], "tab:red")],
+                         "fraction of test steps whose patch is a state",
+                         "test steps recognised (patch seen in scene 0); the rest\n"
+                         "fall back to the background's subgraph")
         obj_local = [known[1][c] for c in classes if c > 0]
         fig.suptitle(f"objects-local: a local walk (<= {local.world.max_step} elements per "
                      f"command) covers {(panels[1][1] > 0).mean():.0%} of the first scene, whose "
@@ -870,18 +878,11 @@ def objects_noisy_challenge(noisy, path: str | Path) -> Path:
         ax.legend(loc="upper right", frameon=False)
         ax = axes[2]
         classes = sorted(set(known["noisy sensor"]) | set(known["clean readings, same run"]))
-        x = np.arange(len(classes))
-        for off, kind in ((-0.2, "clean readings, same run"), (0.2, "noisy sensor")):
-            vals = [known[kind].get(c, 0.0) for c in classes]
-            ax.bar(x + off, vals, 0.4, color=colours[kind], label=kind)
-            for xx, v in zip(x + off, vals):
-                ax.text(xx, v + 0.01, f"{v:.2f}", ha="center", fontsize=7)
-        ax.set_xticks(x, _class_names(max(classes) + 1))
-        ax.set_ylim(0, 1.12)
-        ax.set_ylabel("fraction of test steps whose reading is a state")
-        ax.set_title("test steps recognised (reading seen in scene 0):\n"
-                     "with noise none, so every step gets one label (ARI 0)")
-        ax.legend(loc="upper left", frameon=False)
+        _recognised_bars(ax, classes, [(kind, known[kind], colours[kind])
+                                       for kind in ("clean readings, same run", "noisy sensor")],
+                         "fraction of test steps whose reading is a state",
+                         "test steps recognised (reading seen in scene 0):\n"
+                         "with noise none, so every step gets one label (ARI 0)")
         sd = getattr(noisy.world, "noise_sd", None)
         fig.suptitle(f"objects-noisy: with sensor noise (sd {sd}) exact patch identity sees every "
                      "reading as a new state, so no first-scene transition ever recurs and the "
