@@ -272,7 +272,10 @@ def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], s
             if exc is not None:
                 raise exc
             content[i] = info["content_sha256"]
-    protect = [str(Path(results).resolve())] if results is not None else []
+    protect = []
+    if results is not None:          # made now, so that it is read-only for the first methods too
+        Path(results).mkdir(parents=True, exist_ok=True)
+        protect = [str(Path(results).resolve())]
     tasks = [ex.run_description(mspec, spec, seed, track, code_sha256=code,
                                 content_sha256=content[i], command=command, limits=limits,
                                 protect=protect, private=private[i])

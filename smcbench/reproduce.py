@@ -144,6 +144,7 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
     say(f"[reproduce] {kept} records current, {len(tasks)} to run on {where}")
     # 3. run them; the records come back here and are written once each
     cmd = "smcbench reproduce" + (" --quick" if quick else "")
+    Path(results).mkdir(parents=True, exist_ok=True)     # read-only for the first methods too
     protect = [str(Path(results).resolve())]
     described = [ex.run_description(t.method, t.spec, t.seed, t.track, code_sha256=codes[t.method.name],
                                     content_sha256=content[(t.spec.name, t.seed)], command=cmd,

@@ -7,7 +7,7 @@ import shutil
 import socket
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -62,10 +62,14 @@ def cluster(tmp_path_factory):
 
 
 def _evaluate_grid(pool, results: Path) -> None:
-    for method in GRID_METHODS:
-        recs = evaluate(method, _grid(), seeds=[0], tracks=TRACKS, results=results, limits=FAST,
+    """Every method of the grid at once, through one executor (whose workers then generate
+    each instance for three submitters at the same time)."""
+    def one(method):
+        return evaluate(method, _grid(), seeds=[0], tracks=TRACKS, results=results, limits=FAST,
                         command="test", executor=pool)
-        assert [r["status"] for r in recs] == ["ok"] * 6, [r.get("error") for r in recs]
+    with ThreadPoolExecutor(len(GRID_METHODS)) as submitters:
+        for recs in submitters.map(one, GRID_METHODS):
+            assert [r["status"] for r in recs] == ["ok"] * 6, [r.get("error") for r in recs]
 
 
 def test_a_dask_cluster_gives_the_records_of_local_processes(cluster, tmp_path, monkeypatch):
