@@ -10,6 +10,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
+import socket
 import sys
 from importlib import metadata as importlib_metadata
 from pathlib import Path
@@ -19,7 +21,7 @@ import numpy as np
 
 from . import __version__
 from .logs import LogError, LogReader, file_sha256
-from .logs.writer import FORMAT_VERSION, LogWriter
+from .logs.writer import FORMAT_VERSION, LogWriter, temporary_path
 from .spec import DatasetSpec
 from .worlds import OBS_COLUMNS
 from .worlds.base import Rollout
@@ -234,14 +236,19 @@ class _EpisodeCounter:
         return len(self.seen)
 
 
+_TEMPORARY = re.compile(r"\.(\d+)(?:@(.*))?\.tmp$")
+
+
 def remove_stale_temporaries(folder: Path) -> list[Path]:
-    """Delete temporary files (``.NAME.PID.tmp``) left by writers that no longer run."""
+    """Delete temporary files (``.NAME.PID@HOST.tmp``) left by writers of this machine that no
+    longer run; another host's are left alone (its writer may be alive)."""
     removed = []
+    here = socket.gethostname()
     for tmp in Path(folder).glob(".*.tmp"):
-        try:
-            pid = int(tmp.name.rsplit(".", 2)[-2])
-        except (ValueError, IndexError):
+        m = _TEMPORARY.search(tmp.name)
+        if not m or (m.group(2) is not None and m.group(2) != here):
             continue
+        pid = int(m.group(1))
         if pid != os.getpid() and not _alive(pid):
             tmp.unlink(missing_ok=True)
             removed.append(tmp)
@@ -259,7 +266,7 @@ def _alive(pid: int) -> bool:
 
 
 def _write_json_atomic(path: Path, obj: dict) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp = temporary_path(path)
     tmp.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
     with open(tmp, "rb") as f:
         os.fsync(f.fileno())

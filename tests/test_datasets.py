@@ -86,6 +86,22 @@ def test_generation_resumes_and_ignores_incomplete_folders(tmp_path):
     assert verify(folder)["seed"] == 0
 
 
+def test_stale_temporaries_of_this_host_only_are_removed(tmp_path):
+    import socket
+    import subprocess
+    from smcbench.generate import remove_stale_temporaries
+    dead = subprocess.Popen(["true"])
+    dead.wait()                                          # a process id that no longer runs
+    here = socket.gethostname()
+    mine = tmp_path / f".train.mcap.{dead.pid}@{here}.tmp"
+    old_style = tmp_path / f".test.mcap.{dead.pid}.tmp"
+    theirs = tmp_path / f".train.mcap.{dead.pid}@another-{here}.tmp"   # maybe alive over there
+    for f in (mine, old_style, theirs):
+        f.write_bytes(b"partial")
+    assert sorted(remove_stale_temporaries(tmp_path)) == sorted([mine, old_style])
+    assert theirs.exists()
+
+
 def test_load_separates_observations_from_truth(small_instances):
     ds = smcbench.load(small_instances["objects"])
     obs = ds.observations("train")

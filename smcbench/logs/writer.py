@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import socket
 from pathlib import Path
 from typing import Mapping
 
@@ -26,6 +27,15 @@ PERIOD_NS = 1_000_000
 #: rows per batch message (4096-16384) and an upper bound on a batch's bytes
 BATCH_ROWS = 16384
 BATCH_BYTES = 8 << 20
+
+
+def temporary_path(path: Path) -> Path:
+    """Where ``path`` is written before it is renamed into place: ``.NAME.PID@HOST.tmp``.
+
+    The host keeps a cleaner on one machine from deleting the temporary file of a writer that
+    runs on another (instance folders may be shared, for example over NFS by cluster workers).
+    """
+    return path.with_name(f".{path.name}.{os.getpid()}@{socket.gethostname()}.tmp")
 
 
 def library_string() -> str:
@@ -69,7 +79,7 @@ class LogWriter:
     def __init__(self, path: str | os.PathLike, message_names: Mapping[str, str]):
         self.path = Path(path)
         self._names = dict(message_names)
-        self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        self._tmp = temporary_path(self.path)
         self._stream = open(self._tmp, "wb")
         self._writer = Writer(self._stream, chunk_size=BATCH_BYTES * 4,
                               compression=CompressionType.ZSTD, index_types=IndexType.ALL,
