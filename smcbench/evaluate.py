@@ -234,11 +234,11 @@ def evaluate(method: str | MethodSpec,
     written once.  ``private_seed=True`` simulates the whole instance in memory from fresh random
     seeds and never writes it to disk; the seeds are recorded once the predictions are in.
     """
-    from .executors import make_executor
+    from .executors import make_executor, method_code_hash
     say = progress or (lambda msg: None)
     mspec = method if isinstance(method, MethodSpec) else MethodSpec(method)
     # fail early, in this process, on a bad name; the workers must find the same code
-    code = scorer_hash() if mspec.name in REFERENCES else code_hash(resolve_class(mspec.name))
+    code = method_code_hash(mspec.name)
     items = list(dataset) if isinstance(dataset, (list, tuple)) else [dataset]
     specs = [d if isinstance(d, DatasetSpec) else resolve(d, overrides) for d in items]
     for t in tracks:

@@ -165,7 +165,8 @@ def release_datasets() -> int:
     return n
 
 
-def _code_sha256(name: str) -> str:
+def method_code_hash(name: str) -> str:
+    """The code hash a record of method ``name`` carries (a reference row: the scorer's)."""
     return scorer_hash() if name in REFERENCES else code_hash(resolve_class(name))
 
 
@@ -180,7 +181,7 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     spec, seed, private = spec_from_task(task), int(task["seed"]), task.get("private")
     method = MethodSpec(task["method"]["name"], dict(task["method"]["params"]))
     try:
-        code = _code_sha256(method.name)
+        code = method_code_hash(method.name)
     except MethodError as exc:
         raise TaskError(f"on {host}: {exc} (a method must be importable on every worker)") from None
     expected = task.get("code_sha256")

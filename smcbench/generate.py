@@ -24,7 +24,7 @@ from .logs import LogError, LogReader, file_sha256
 from .logs.writer import FORMAT_VERSION, LogWriter, temporary_path
 from .spec import DatasetSpec
 from .worlds import OBS_COLUMNS
-from .worlds.base import Rollout
+from .worlds.base import Rollout, concat_columns
 
 SPLITS = ("train", "test")
 #: topic -> protobuf message name (suffix); ``/obs`` and ``/queries*`` are what methods may see
@@ -130,12 +130,8 @@ def simulate(spec: DatasetSpec, seed: int, test_seed: int | None = None,
     parts: dict[str, dict[str, list[dict[str, np.ndarray]]]] = {s: {} for s in SPLITS}
     stream(spec, seed, lambda split, topic, cols: parts[split].setdefault(topic, []).append(cols),
            test_seed=test_seed, progress=progress)
-    out: dict[str, dict[str, dict[str, np.ndarray]]] = {}
-    for split, topics in parts.items():
-        out[split] = {t: (blocks[0] if len(blocks) == 1 else
-                          {c: np.concatenate([b[c] for b in blocks]) for c in blocks[0]})
-                      for t, blocks in topics.items()}
-    return out
+    return {split: {t: concat_columns(blocks) for t, blocks in topics.items()}
+            for split, topics in parts.items()}
 
 
 def package_versions(packages: tuple[str, ...], absent: str | None = None) -> dict[str, str]:

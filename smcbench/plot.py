@@ -617,22 +617,13 @@ def wall_lowdata_challenge(lowdata, full, path: str | Path, *, n_states: int = 4
         return _save(fig, path)
 
 
-def _laplacian_spectrum(A, n: int) -> np.ndarray:
+def _laplacian_spectrum(A, n: int, seed: int) -> np.ndarray:
     """The ``n`` smallest eigenvalues of ``I - D^-1/2 W D^-1/2``, ``W = symmetrize(A)``, over
-    the nodes of positive degree (the matrix whose top eigenvalues ``eigengap_k`` reads)."""
-    from scipy.sparse.linalg import eigsh
-    from .partition import symmetrize
-    W = sp.csr_matrix(symmetrize(A))
-    deg = np.asarray(W.sum(axis=1)).ravel()
-    active = np.flatnonzero(deg > 0)
-    d = 1.0 / np.sqrt(deg[active])
-    S = sp.diags(d) @ W[active][:, active] @ sp.diags(d)
-    m = min(n, len(active))
-    if len(active) <= 3000:
-        vals = np.linalg.eigvalsh(S.toarray())[::-1][:m]
-    else:
-        v0 = np.random.default_rng(0).standard_normal(len(active))
-        vals = np.sort(eigsh(S, k=m, which="LA", v0=v0, tol=1e-8)[0])[::-1]
+    the nodes of positive degree: one minus the top eigenvalues ``partition.eigengap_k`` reads,
+    computed by the same helpers with the same seed and tolerance."""
+    from .partition import _normalized_affinity, _top_eigen, symmetrize
+    S, active = _normalized_affinity(symmetrize(A))
+    vals, _ = _top_eigen(S, min(n, active.size), np.random.default_rng(seed), 1e-6)
     return 1.0 - vals
 
 
@@ -653,7 +644,7 @@ def wall_unknown_k_challenge(dataset, path: str | Path, *, n_states: int = 430, 
                                   k_max=k_max).fit(obs)
     A, states, chosen = m.affinity_, m.states_model_.states_, int(m.k_)
     k_used = min(k_max, A.shape[0] - 2)
-    lap = _laplacian_spectrum(A, k_used + 1)
+    lap = _laplacian_spectrum(A, k_used + 1, seed)
     gaps = np.diff(lap)                                      # gaps[i - 1] = l_{i+1} - l_i
     mod = partition.modularity_partition(A, seed)
     told = partition.spectral_partition(A, true_k, seed)

@@ -21,7 +21,7 @@ from typing import Callable
 from . import executors as ex
 from .evaluate import REFERENCES, TRACKS
 from .leaderboard import write_leaderboard
-from .methods import MethodSpec, code_hash, resolve_class, scorer_hash
+from .methods import MethodSpec
 from .records import RecordError, read_record, record_path, write_record
 from .spec import DatasetSpec, resolve, standard_names
 
@@ -58,10 +58,6 @@ def _quick_specs() -> list[DatasetSpec]:
             over["p_env"] = resolve(name).params["p_env"]
         out.append(resolve(name, over))
     return out
-
-
-def _expected_code_hash(method: MethodSpec) -> str:
-    return scorer_hash() if method.name in REFERENCES else code_hash(resolve_class(method.name))
 
 
 def _is_current(path: Path, code: str, content: str) -> bool:
@@ -104,7 +100,7 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
     specs = _quick_specs() if quick else [resolve(n) for n in standard_names()]
     seeds = seeds if seeds is not None else ((0,) if quick else SEEDS)
     all_methods = [MethodSpec(m) for m in (*REFERENCES, *methods)]
-    codes = {m.name: _expected_code_hash(m) for m in all_methods}
+    codes = {m.name: ex.method_code_hash(m.name) for m in all_methods}
     where = ex.executor_label(pool)
     # 1. data: generate (or find) and check every instance, where the runs will use it
     content: dict[tuple[str, int], str] = {}

@@ -1,6 +1,7 @@
 """Human-readable summaries: the table of standard datasets, an instance, one log file."""
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -12,7 +13,10 @@ from .spec import resolve, standard_names
 def _k(spec, world) -> str:
     """Known-k of a dataset, or the range it is drawn from when it changes with the seed."""
     if spec.per_seed:
-        ks = sorted({spec.make_world(s).n_contingencies for s in range(64)})
+        keys = sorted(spec.per_seed)
+        combos = itertools.product(*(spec.per_seed[k] for k in keys))
+        ks = sorted({type(world).from_params({**spec.params, **dict(zip(keys, c))}).n_contingencies
+                     for c in combos})
         return f"{ks[0]}-{ks[-1]} (per seed)"
     return str(world.n_contingencies)
 

@@ -129,7 +129,7 @@ def _task(method="@truth", **kw):
     args = dict(content_sha256=info["content_sha256"], command="test", limits=FAST)
     args.update(kw)
     if "code_sha256" not in args:
-        args["code_sha256"] = ex._code_sha256(method)
+        args["code_sha256"] = ex.method_code_hash(method)
     return ex.run_description(MethodSpec(method), spec, 0, "known-k", **args)
 
 

@@ -11,6 +11,7 @@ import hashlib
 import json
 import os
 import socket
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
@@ -65,6 +66,19 @@ def _row_bytes(cols: list[Column]) -> int:
     return sum(np.dtype(c.dtype).itemsize * c.width for c in cols)
 
 
+@dataclass
+class _Table:
+    """One table being written: its channel, columns, and the rows not yet in a batch."""
+
+    channel_id: int
+    columns: list[Column]
+    batch_rows: int
+    parts: list[list[np.ndarray]] = field(default_factory=list)   # buffered row blocks
+    buffered: int = 0                                             # rows in ``parts``
+    written: int = 0                                              # rows already in batches
+    batches: int = 0
+
+
 class LogWriter:
     """Stream tables into one MCAP log, batch by batch, in bounded memory.
 
@@ -86,8 +100,7 @@ class LogWriter:
                               use_chunking=True, use_statistics=True, use_summary_offsets=True,
                               enable_crcs=True, enable_data_crcs=True)
         self._writer.start(profile=PROFILE, library=library_string())
-        #: topic -> [channel id, columns, batch rows, buffered parts, buffered rows, rows, seq]
-        self._tables: dict[str, list] = {}
+        self._tables: dict[str, _Table] = {}
         self.digest: str | None = None
 
     def __enter__(self) -> "LogWriter":
@@ -100,10 +113,7 @@ class LogWriter:
     @property
     def rows(self) -> dict[str, int]:
         """Rows appended so far, per table."""
-        return {topic: t[5] + t[4] for topic, t in self._tables.items()}
-
-    def columns(self, topic: str) -> list[Column]:
-        return self._tables[topic][1]
+        return {topic: t.written + t.buffered for topic, t in self._tables.items()}
 
     def append(self, topic: str, table: Mapping[str, np.ndarray]) -> None:
         """Add rows to ``topic``; later calls must carry the same columns, dtypes and shapes."""
@@ -115,21 +125,19 @@ class LogWriter:
             schema_id = self._writer.register_schema(full, "protobuf", schema(package, message, cols))
             channel_id = self._writer.register_channel(topic, "protobuf", schema_id,
                                                        metadata={"columns": columns_to_json(cols)})
-            self._tables[topic] = [channel_id, cols, _batch_rows(_row_bytes(cols)), [], 0, 0, 0]
-        entry = self._tables[topic]
-        if cols != entry[1]:
-            raise WireError(f"table {topic!r}: appended columns {cols} differ from {entry[1]}")
-        entry[3].append(arrays)
-        entry[4] += arrays[0].shape[0] if arrays else 0
-        while entry[4] >= entry[2]:
-            self._emit(topic, entry[2])
+            self._tables[topic] = _Table(channel_id, cols, _batch_rows(_row_bytes(cols)))
+        t = self._tables[topic]
+        if cols != t.columns:
+            raise WireError(f"table {topic!r}: appended columns {cols} differ from {t.columns}")
+        t.parts.append(arrays)
+        t.buffered += arrays[0].shape[0] if arrays else 0
+        while t.buffered >= t.batch_rows:
+            self._emit(t, t.batch_rows)
 
-    def _emit(self, topic: str, n: int) -> None:
-        """Write the first ``n`` buffered rows of ``topic`` as one batch message."""
-        entry = self._tables[topic]
-        channel_id, cols, _, parts, buffered, written, seq = entry
+    def _emit(self, t: _Table, n: int) -> None:
+        """Write the first ``n`` buffered rows of table ``t`` as one batch message."""
         take, rest, got = [], [], 0
-        for arrays in parts:
+        for arrays in t.parts:
             m = arrays[0].shape[0] if arrays else 0
             if got >= n:
                 rest.append(arrays)
@@ -141,22 +149,22 @@ class LogWriter:
                 rest.append([a[k:] for a in arrays])
             got += m
         if n == 0:      # an empty table: one batch of empty columns
-            batch = [np.empty((0,) + c.shape, dtype=c.dtype) for c in cols]
+            batch = [np.empty((0,) + c.shape, dtype=c.dtype) for c in t.columns]
         else:
             batch = [np.concatenate([p[i] for p in take]) if len(take) > 1 else take[0][i]
-                     for i in range(len(cols))]
-        log_time = written * PERIOD_NS
-        self._writer.add_message(channel_id, log_time=log_time, publish_time=log_time,
-                                 data=encode(written, batch), sequence=seq)
+                     for i in range(len(t.columns))]
+        log_time = t.written * PERIOD_NS
+        self._writer.add_message(t.channel_id, log_time=log_time, publish_time=log_time,
+                                 data=encode(t.written, batch), sequence=t.batches)
         self._writer.flush()  # one batch per chunk: tables can be read separately
-        entry[3], entry[4], entry[5], entry[6] = rest, buffered - n, written + n, seq + 1
+        t.parts, t.buffered, t.written, t.batches = rest, t.buffered - n, t.written + n, t.batches + 1
 
     def close(self, metadata: Mapping[str, str]) -> str:
         """Finish the log and move it into place; return the file's SHA-256."""
-        for topic, entry in self._tables.items():
-            while entry[4] > 0 or entry[6] == 0:   # an empty table still gets one batch
-                self._emit(topic, min(entry[4], entry[2]))
-        rows = {topic: entry[5] for topic, entry in self._tables.items()}
+        for t in self._tables.values():
+            while t.buffered > 0 or t.batches == 0:   # an empty table still gets one batch
+                self._emit(t, min(t.buffered, t.batch_rows))
+        rows = {topic: t.written for topic, t in self._tables.items()}
         meta = dict(metadata)
         meta.update({"format_version": FORMAT_VERSION,
                      "end_time_ns": str(max([max(r - 1, 0) * PERIOD_NS for r in rows.values()] or [0])),

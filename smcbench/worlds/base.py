@@ -48,11 +48,15 @@ class Rollout:
         """One rollout from consecutive blocks (columns concatenated in order)."""
         if len(parts) == 1:
             return parts[0]
+        return Rollout(*(concat_columns([getattr(p, key) for p in parts])
+                         for key in ("obs", "truth", "episode_truth")))
 
-        def cat(key: str) -> dict[str, np.ndarray]:
-            first = getattr(parts[0], key)
-            return {c: np.concatenate([getattr(p, key)[c] for p in parts]) for c in first}
-        return Rollout(obs=cat("obs"), truth=cat("truth"), episode_truth=cat("episode_truth"))
+
+def concat_columns(blocks: list[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Columns of consecutive row blocks joined in order (a single block is returned as is)."""
+    if len(blocks) == 1:
+        return dict(blocks[0])
+    return {c: np.concatenate([b[c] for b in blocks]) for c in blocks[0]}
 
 
 @dataclass(frozen=True)

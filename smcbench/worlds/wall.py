@@ -95,7 +95,7 @@ class Wall(World):
         n_ep, n = self.split_size(split) // self.episode_steps, self.episode_steps
         per = max(1, self.BLOCK_STEPS // n)
         starts = list(range(0, n_ep, per))
-        streams = [rng] + (rng.spawn(len(starts) - 1) if len(starts) > 1 else [])
+        streams = [rng] + rng.spawn(len(starts) - 1)
         for first, block_rng in zip(starts, streams):
             yield self._episodes(first, min(per, n_ep - first), block_rng)
 
