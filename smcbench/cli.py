@@ -19,7 +19,8 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     from .leaderboard import LeaderboardError
     from .records import RecordError
     from .spec import SpecError
-    return (CLIError, SpecError, MethodError, RecordError, LeaderboardError, LogError, VerifyError, FileNotFoundError,
+    from .evaluation.confinement import ConfinementError
+    return (CLIError, SpecError, MethodError, ConfinementError, RecordError, LeaderboardError, LogError, VerifyError, FileNotFoundError,
             PermissionError, IsADirectoryError)
 
 
@@ -119,6 +120,8 @@ def _add_later_commands(sub) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .evaluation.confinement import protect_self
+    protect_self()          # before anything is read: no process can open our memory
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

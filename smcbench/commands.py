@@ -89,7 +89,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         records = evaluate(method, names, seeds=seeds, tracks=tracks,
                            results=Path(args.results) if args.results else None,
                            overrides=overrides, private_seed=args.private_seed, limits=limits,
-                           progress=say, **run_on)
+                           progress=say, sign_key=args.sign_key, **run_on)
     if args.json:
         for r in records:
             print(json.dumps(r, sort_keys=True))
@@ -208,7 +208,11 @@ def register(sub) -> None:
                    help="dataset parameter override (a variant, not the standard dataset)")
     s.add_argument("--results", metavar="DIR", help="write result records here")
     s.add_argument("--private-seed", action="store_true",
-                   help="simulate the instance in memory from fresh random seeds (verification)")
+                   help="verification: each run draws fresh seeds, simulates the instance in "
+                        "memory and runs the method fully confined (refused where bubblewrap "
+                        "or cgroups are missing)")
+    s.add_argument("--sign-key", metavar="FILE",
+                   help="maintainers: sign each record with this Ed25519 private key")
     s.add_argument("--time-limit", type=float, metavar="S", help="per-run time limit (seconds)")
     s.add_argument("--memory-limit", type=int, metavar="MB", help="per-run memory limit (MiB)")
     s.add_argument("--json", action="store_true", help="print the records as JSON lines")

@@ -24,7 +24,7 @@ class Dataset:
 
     def __init__(self, spec: DatasetSpec, seed: int, source: TableSource,
                  path: Path | None = None, manifest: Mapping[str, Any] | None = None,
-                 test_seed: int | None = None):
+                 test_seed: int | None = None, content: Callable[[], str] | None = None):
         self.spec = spec
         self.seed = seed
         self.path = path
@@ -32,6 +32,7 @@ class Dataset:
         self.test_seed = test_seed
         self.world = spec.make_world(seed)
         self._source = source
+        self._content = content
 
     def __repr__(self) -> str:
         where = self.path or "memory"
@@ -43,6 +44,8 @@ class Dataset:
 
     @property
     def content_sha256(self) -> str:
+        if "content_sha256" not in self.manifest and self._content is not None:
+            self.manifest["content_sha256"] = self._content()
         return self.manifest.get("content_sha256", "")
 
     def _table(self, split: str, topic: str) -> dict[str, np.ndarray]:
@@ -117,15 +120,38 @@ def load(name_or_path: str | Path, seed: int = 0, overrides: Mapping[str, Any] |
     return open_folder(folder)
 
 
-def in_memory(spec: DatasetSpec, seed: int, test_seed: int | None = None) -> Dataset:
-    """Simulate an instance without writing anything (used for private-seed test splits)."""
+#: the tables a method's inputs are read from; every other table is truth
+OBSERVABLE = ("/obs", "/queries", "/queries/alphabet")
+
+
+def in_memory(spec: DatasetSpec, seed: int, test_seed: int | None = None,
+              observable_only: bool = False) -> Dataset:
+    """Simulate an instance without writing anything (private-seed evaluation).
+
+    ``observable_only`` keeps only what a method may see; the truth (and the content hash,
+    which covers it) is simulated again, from the same seeds, the first time it is asked for:
+    while the method runs, no truth exists in this process.
+    """
     tables = simulate(spec, seed, test_seed=test_seed)
+    if observable_only:
+        tables = {split: {t: v for t, v in topics.items() if t in OBSERVABLE}
+                  for split, topics in tables.items()}
+    full: dict[str, dict] = {} if observable_only else tables
+
+    def complete() -> dict:
+        if not full:
+            full.update(simulate(spec, seed, test_seed=test_seed))
+        return full
 
     def source(split: str, topic: str):
-        return tables[split].get(topic)
-    manifest = {"content_sha256": content_sha256({s: table_hash(t) for s, t in tables.items()}),
-                "seed": seed, "spec": spec.to_json()}
-    return Dataset(spec, seed, source, manifest=manifest, test_seed=test_seed)
+        if topic in OBSERVABLE:
+            return tables[split].get(topic)
+        return complete()[split].get(topic)
+
+    def content() -> str:
+        return content_sha256({s: table_hash(t) for s, t in complete().items()})
+    manifest = {"seed": seed, "spec": spec.to_json()}
+    return Dataset(spec, seed, source, manifest=manifest, test_seed=test_seed, content=content)
 
 
 __all__ = ["Dataset", "load", "open_folder", "in_memory"]

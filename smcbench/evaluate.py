@@ -1,7 +1,8 @@
 """Score a method on a dataset: fit on train, label and predict on test, validate, score, record.
 
-The method runs in a spawned child (:mod:`smcbench.sandbox`) that receives only observation
-and query arrays; the truth never leaves this process.  What is scored:
+The method runs confined (:mod:`smcbench.evaluation.sandbox`): it receives only observation and
+query arrays, replies in a declared format read without code, and cannot reach this process,
+the truth, the network or any file outside its scratch.  What is scored:
 
 * **contingency recovery** — ARI (and AMI) of the method's test labels against the hidden truth.
   wall: every test step, against the wall position.  objects: the steps whose whole 3x3 patch lies
@@ -18,6 +19,7 @@ and query arrays; the truth never leaves this process.  What is scored:
 from __future__ import annotations
 
 import datetime as _dt
+import json
 import shlex
 import sys
 from concurrent.futures import Executor
@@ -25,106 +27,25 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
-from scipy.special import logsumexp
 
 from .dataset import Dataset
-from .methods import MethodSpec, code_hash, code_location, resolve_class, scorer_hash
+from .evaluation import confinement
+from .evaluation.outputs import (EXPECTED_OUTPUT_FORMAT, Expected, OutputError, check_outputs,
+                                 parse_reply)
+from .evaluation.sandbox import Limits, run_method
+from .evaluation.wire import WireError
+from .methods import MethodError, MethodSpec, MethodSource, locate, scorer_hash
 from .scoring import REFERENCES, _fill, reference_outputs, score
 from .records import SCHEMA, seal, write_record
-from .sandbox import run_method
 from .spec import DatasetSpec, resolve
 
 TRACKS = ("known-k", "unknown-k")
-#: tolerance on sum(exp(log_proba)) - 1 per query
-NORMALISATION_TOL = 1e-4
+#: defaults of the tree-wide limits not set by a dataset's spec
+MAX_PROCESSES = 64
 
 
-class OutputError(ValueError):
-    """A method output that breaks the declared format; the message names the rule."""
-
-
-#: the declared output format, checked by :func:`check_outputs` (OGB-style)
-EXPECTED_OUTPUT_FORMAT = {
-    "predict(obs)": "numpy.ndarray of integer dtype, shape (len(obs),): one contingency id per "
-                    "step; ids are shared between calls (train and test)",
-    "predict_log_proba(queries)": "optional; numpy.ndarray of float dtype, shape (len(queries), "
-                                  "queries.n_outcomes), finite, each row's logsumexp = 0",
-    "summary_": "optional attribute after fit: dict of JSON scalars (k, inflation, ...), recorded",
-    "visual_field_map()": "optional, retina only; numpy.ndarray of integer dtype, shape "
-                          "(n_saccades, n_fields), entries in [-1, n_fields)",
-}
-
-
-def check_labels(labels: Any, n: int, what: str) -> np.ndarray:
-    if not isinstance(labels, np.ndarray):
-        raise OutputError(f"{what} must return a numpy.ndarray, got {type(labels).__name__}")
-    if labels.dtype.kind not in "iu":
-        raise OutputError(f"{what} must return integer labels, got dtype {labels.dtype}")
-    if labels.shape != (n,):
-        raise OutputError(f"{what} must return shape ({n},), got {labels.shape}")
-    return labels.astype(np.int64, copy=False)
-
-
-def check_log_proba(lp: Any, n: int, k: int) -> np.ndarray:
-    what = "predict_log_proba(queries)"
-    if not isinstance(lp, np.ndarray):
-        raise OutputError(f"{what} must return a numpy.ndarray, got {type(lp).__name__}")
-    if lp.dtype.kind != "f":
-        raise OutputError(f"{what} must return floats, got dtype {lp.dtype}")
-    if lp.shape != (n, k):
-        raise OutputError(f"{what} must return shape ({n}, {k}) (queries x outcomes), got {lp.shape}")
-    if not np.isfinite(lp).all():
-        bad = "NaN" if np.isnan(lp).any() else "infinite values"
-        raise OutputError(f"{what} returned {bad}; log-probabilities must be finite")
-    err = np.abs(np.expm1(logsumexp(lp.astype(np.float64), axis=1)))
-    if (err > NORMALISATION_TOL).any():
-        row = int(err.argmax())
-        raise OutputError(f"{what}: row {row} sums to {np.exp(logsumexp(lp[row])):.6g}, "
-                          f"probabilities must sum to 1")
-    return lp.astype(np.float64, copy=False)
-
-
-def check_map(m: Any, shape: tuple[int, int]) -> np.ndarray:
-    what = "visual_field_map()"
-    if not isinstance(m, np.ndarray) or m.dtype.kind not in "iu":
-        raise OutputError(f"{what} must return an integer numpy.ndarray")
-    if m.shape != shape:
-        raise OutputError(f"{what} must return shape {shape}, got {m.shape}")
-    if m.min() < -1 or m.max() >= shape[1]:
-        raise OutputError(f"{what} entries must lie in [-1, {shape[1]})")
-    return m.astype(np.int64)
-
-
-def check_outputs(outputs: dict[str, Any], n_train: int, n_test: int, queries, world) -> dict:
-    """Validate everything a method returned; raise :class:`OutputError` naming the rule."""
-    out = {"labels_train": check_labels(outputs.get("labels_train"), n_train, "predict(train)"),
-           "labels_test": check_labels(outputs.get("labels_test"), n_test, "predict(test)")}
-    if "log_proba" in outputs:
-        out["log_proba"] = check_log_proba(outputs["log_proba"], len(queries), queries.n_outcomes)
-    if "visual_field_map" in outputs:
-        out["visual_field_map"] = check_map(outputs["visual_field_map"],
-                                            (len(world.commands), world.n_fields))
-    if "summary" in outputs:
-        out["summary"] = check_summary(outputs["summary"])
-    return out
-
-
-def check_summary(summary: Any) -> dict[str, Any]:
-    """A method's ``summary_``: a small dict of JSON scalars (what it chose: k, inflation...)."""
-    out = {}
-    for key, value in list(summary.items())[:20]:
-        if isinstance(value, (np.integer, np.floating, np.bool_)):
-            value = value.item()
-        if not isinstance(key, str) or not isinstance(value, (int, float, str, bool, type(None))):
-            raise OutputError("summary_ must map names to JSON scalars (int, float, str, bool)")
-        if isinstance(value, float) and not np.isfinite(value):
-            raise OutputError(f"summary_[{key!r}] is not finite")
-        out[key[:60]] = value[:200] if isinstance(value, str) else value
-    return out
-
-
-# -- runs --------------------------------------------------------------------------------------
-def _versions() -> dict[str, str]:
+def versions() -> dict[str, str]:
+    """The versions a record carries: smcbench, Python, and the libraries that shape scores."""
     from .generate import package_versions
     out = package_versions(("numpy", "scipy", "scikit-learn", "mcap", "igraph", "networkx", "pandas"))
     return {"smcbench": out.pop("smcbench"), "python": sys.version.split()[0], **out}
@@ -140,15 +61,60 @@ def _base_record(method_block: dict, ds: Dataset, track: str, seed: int, command
     return {"schema": SCHEMA, "method": method_block, "dataset": _dataset_block(ds),
             "track": track, "seed": seed,
             "n_contingencies": ds.world.n_contingencies if track == "known-k" else None,
-            "versions": _versions(), "command": command,
+            "versions": versions(), "command": command,
             "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d")}
 
 
+def expected_outputs(ds: Dataset, cache: dict) -> Expected:
+    """The shapes this instance admits in a method's reply."""
+    world = ds.world
+    shape = (len(world.commands), world.n_fields) if world.name == "retina" else None
+    return Expected(len(cache["train_obs"]), len(cache["test_obs"]), len(cache["queries"]),
+                    cache["queries"].n_outcomes, shape)
+
+
+def job_message(method: MethodSpec, source: MethodSource, seed: int, k: int | None,
+                cache: dict, want_map: bool) -> tuple[dict, dict]:
+    """The job a method's process receives: observation and query arrays, nothing else."""
+    try:
+        json.dumps(method.params, allow_nan=False)
+    except (TypeError, ValueError):
+        raise MethodError(f"method {method.name!r}: hyper-parameters must be JSON values") from None
+    train, test, queries = cache["train_obs"], cache["test_obs"], cache["queries"]
+    arrays = {}
+    for split, obs in (("train", train), ("test", test)):
+        for c in ("t", "episode", "motor", "command", "sensor"):
+            arrays[f"{split}.{c}"] = getattr(obs, c)
+    arrays["queries.step"], arrays["queries.target"] = queries.step, queries.target
+    for name, value in queries.alphabet.items():
+        arrays[f"queries.alphabet.{name}"] = value
+    job = {"name": method.name, "target": source.target, "params": method.params, "seed": seed,
+           "keep": [str(source.path.parent)],
+           "n_contingencies": k, "description": train.description, "want_map": want_map,
+           "queries": {"n_outcomes": int(queries.n_outcomes), "alphabet": sorted(queries.alphabet)}}
+    return job, arrays
+
+
+def hidden_folders(ds: Dataset, extra: Sequence[str] = ()) -> list[str]:
+    """Folders a method must not see: the data folders, and where keys are kept."""
+    from .generate import data_dir
+    home = Path.home()
+    out = [data_dir(), home / ".config" / "smcbench", home / ".ssh", home / ".gnupg", *extra]
+    if ds.path is not None:
+        out.append(ds.path)
+    return [str(Path(p).resolve()) for p in out]
+
+
 def run_one(method: MethodSpec, ds: Dataset, track: str, seed: int, command: str = "",
-            limits: dict | None = None, cache: dict | None = None,
-            protect: list[Path] | None = None) -> dict[str, Any]:
+            limits: dict | None = None, cache: dict | None = None, *,
+            require_full: bool = False, hide: Sequence[str] = ()) -> dict[str, Any]:
     """Evaluate one (method, instance, track, seed); return the sealed record (never raises
-    for method faults: they become error records)."""
+    for method faults: they become error records).
+
+    The method's files are hashed, never imported here; its process runs confined
+    (:mod:`smcbench.evaluation.sandbox`); its reply is bytes in the declared format, bounded
+    before it is read.  ``require_full`` refuses to run unless full confinement is observed.
+    """
     cache = {} if cache is None else cache
     ev = dict(ds.spec.evaluation, **(limits or {}))
     k = ds.world.n_contingencies if track == "known-k" else None
@@ -160,33 +126,41 @@ def run_one(method: MethodSpec, ds: Dataset, track: str, seed: int, command: str
         rec.update(status="ok", error=None, metrics=_score(ds, outputs, ev["alpha"], cache),
                    timing={"fit_s": 0.0, "predict_s": 0.0, "peak_memory_mb": None})
         return seal(rec)
-    cls = resolve_class(method.name)
+    source = locate(method.name)
     block = {"name": method.name, "label": method.label, "params": method.params,
-             "reference": False, "code_sha256": code_hash(cls), "code": code_location(cls)}
-    rec = _base_record(block, ds, track, seed, command)
+             "reference": False, "code_sha256": source.code_sha256, "code": source.location}
     _fill(ds, cache)
-    inputs = {"train": cache["train_obs"], "test": cache["test_obs"], "queries": cache["queries"],
-              "world": ds.world.name}
-    from .generate import data_dir
-    hide = [str(data_dir())] + ([str(ds.path)] if ds.path else [])
-    outcome = run_method(method.name, method.params, seed, k, inputs,
-                         float(ev["time_limit_s"]), int(ev["memory_limit_mb"]), hide=hide,
-                         readonly=[str(p) for p in protect or []], threads=int(ev["threads"]))
-    timing = {"fit_s": outcome.timings.get("fit_s"), "predict_s": outcome.timings.get("predict_s"),
-              "fit_cpu_s": outcome.timings.get("fit_cpu_s"),
-              "peak_memory_mb": None if np.isnan(outcome.peak_memory_mb) else outcome.peak_memory_mb}
+    expected = expected_outputs(ds, cache)
+    job, arrays = job_message(method, source, seed, k, cache, expected.map_shape is not None)
+    run_limits = Limits(time_s=float(ev["time_limit_s"]), memory_mb=int(ev["memory_limit_mb"]),
+                        cpu_s=float(ev["cpu_limit_s"]) if ev.get("cpu_limit_s") else None,
+                        processes=int(ev.get("max_processes") or MAX_PROCESSES),
+                        threads=int(ev["threads"]))
+    outcome = run_method(job, arrays, run_limits, hide=hidden_folders(ds, hide),
+                         max_reply_bytes=expected.max_reply_bytes(), require_full=require_full)
+    del arrays
+    rec = _base_record(block, ds, track, seed, command)      # after the run: it names the content
+    timing = {"wall_s": outcome.wall_s, "cpu_s": outcome.cpu_s,
+              "peak_memory_mb": outcome.peak_memory_mb}
+    rec["isolation"] = outcome.isolation
+    stage, error, tb, checked = outcome.stage, outcome.error, "", None
     if outcome.ok:
         try:
-            checked = check_outputs(outcome.outputs, len(cache["train_obs"]), len(cache["test_obs"]),
-                                    cache["queries"], ds.world)
+            reply = parse_reply(outcome.reply, expected)
+            if reply["ok"]:
+                timing.update(reply["timings"])
+                checked = check_outputs(reply, expected)
+            else:
+                stage, error, tb = reply["stage"], reply["error"], reply["traceback"]
         except OutputError as exc:
-            outcome.ok, outcome.stage, outcome.error = False, "validate", str(exc)
-    if not outcome.ok:
+            stage, error = "validate", str(exc)
+        except WireError as exc:
+            stage, error = "reply", f"sent a malformed reply ({exc})"
+    if checked is None:
         rec.update(status="error", metrics={}, timing=timing,
-                   error={"stage": outcome.stage, "message": f"method {method.name!r}: "
-                          f"{outcome.error}", "log_tail": outcome.log_tail[-500:]})
+                   error={"stage": stage, "message": f"method {method.name!r}: {error}",
+                          "log_tail": outcome.log_tail[-1000:], "traceback": tb})
         return seal(rec)
-    rec["isolation"] = outcome.isolation
     rec.update(status="ok", error=None, timing=timing, summary=checked.get("summary", {}),
                metrics=_score(ds, checked, ev["alpha"], cache))
     return seal(rec)
@@ -223,7 +197,7 @@ def evaluate(method: str | MethodSpec,
              command: str | None = None,
              progress: Callable[[str], None] | None = None, jobs: int = 1,
              executor: str | Executor = "process",
-             scheduler: str | None = None) -> list[dict[str, Any]]:
+             scheduler: str | None = None, sign_key: str | Path | None = None) -> list[dict[str, Any]]:
     """Evaluate a method on every seed and track of a dataset (or of several datasets); write
     and return the records, in (dataset, seed, track) order.
 
@@ -231,8 +205,10 @@ def evaluate(method: str | MethodSpec,
     ``"process"`` (``jobs`` local processes; one job runs in this process), ``"thread"``, ``"dask"``
     (the workers of the cluster whose scheduler is at ``scheduler``), or an ``Executor`` given
     as is.  Each worker generates the instances it needs; each record comes back here and is
-    written once.  ``private_seed=True`` simulates the whole instance in memory from fresh random
-    seeds and never writes it to disk; the seeds are recorded once the predictions are in.
+    written once.  ``private_seed=True`` has each worker draw fresh seeds, simulate the instance
+    in memory and run the method fully confined (refused, with
+    :class:`~smcbench.evaluation.confinement.ConfinementError`, where that is impossible);
+    ``sign_key`` signs each record here, as it comes back, with a maintainer's key.
     """
     from .executors import make_executor, method_code_hash
     say = progress or (lambda msg: None)
@@ -244,11 +220,22 @@ def evaluate(method: str | MethodSpec,
     for t in tracks:
         if t not in TRACKS:
             raise ValueError(f"unknown track {t!r} (known: {', '.join(TRACKS)})")
+    key = None
+    if sign_key is not None:
+        from .signing import load_private_key
+        key = load_private_key(Path(sign_key))
+    if private_seed and executor != "dask" and mspec.name not in REFERENCES:
+        lacking = confinement.probe()
+        if lacking:
+            raise confinement.ConfinementError(
+                f"--private-seed needs full confinement of the method, missing here: {lacking[0]}")
     command = command if command is not None else shlex.join(["smcbench", *sys.argv[1:]])
+    confinement.remove_stale_cgroups()
     pool = executor if isinstance(executor, Executor) else make_executor(executor, jobs, scheduler)
+    hide = [str(Path(sign_key).expanduser().resolve().parent)] if sign_key is not None else []
     try:
         return _evaluate_on(pool, mspec, code, specs, list(seeds), list(tracks), results,
-                            private_seed, limits, command, say)
+                            private_seed, limits, command, say, key, hide)
     finally:
         if pool is not executor:
             pool.shutdown(wait=True, cancel_futures=True)
@@ -256,42 +243,46 @@ def evaluate(method: str | MethodSpec,
 
 def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], seeds: list[int],
                  tracks: list[str], results: Path | None, private_seed: bool,
-                 limits: dict | None, command: str, say: Callable[[str], None]) -> list[dict]:
+                 limits: dict | None, command: str, say: Callable[[str], None], key,
+                 hide: list[str]) -> list[dict]:
     """:func:`evaluate`'s submitting side: prepare the instances, run, write as records come."""
-    import secrets
     from . import executors as ex
+    from .generate import remove_stale_temporaries
     instances = [(spec, seed) for spec in specs for seed in seeds]
     content: list[str | None] = [None] * len(instances)
-    private: list[dict | None] = [None] * len(instances)
-    if private_seed:
-        private = [{"instance_seed": secrets.randbits(63), "test_seed": secrets.randbits(63)}
-                   for _ in instances]
-    else:  # generated where they are used; the hash each task must find is the first one's
+    if not private_seed:   # generated where they are used; the hash each task must find is the first one's
         for i, info, exc in ex.completed(pool, ex.prepare_instance,
                                          [ex.instance_task(s, seed) for s, seed in instances]):
             if exc is not None:
                 raise exc
             content[i] = info["content_sha256"]
-    protect = []
-    if results is not None:          # made now, so that it is read-only for the first methods too
+    if results is not None:
         Path(results).mkdir(parents=True, exist_ok=True)
-        protect = [str(Path(results).resolve())]
-    tasks = [ex.run_description(mspec, spec, seed, track, code_sha256=code,
+        for folder in [Path(results), *Path(results).iterdir()]:
+            if folder.is_dir():
+                remove_stale_temporaries(folder)
+    # private: one task per instance (its seeds are drawn by the worker, shared by its tracks)
+    groups = [tracks] if private_seed else [[t] for t in tracks]
+    tasks = [ex.run_description(mspec, spec, seed, group, code_sha256=code,
                                 content_sha256=content[i], command=command, limits=limits,
-                                protect=protect, private=private[i])
-             for i, (spec, seed) in enumerate(instances) for track in tracks]
-    out: list[dict | None] = [None] * len(tasks)
-    for i, rec, exc in ex.completed(pool, ex.run_task, tasks):
+                                private=private_seed, hide=hide)
+             for i, (spec, seed) in enumerate(instances) for group in groups]
+    out: list[list[dict] | None] = [None] * len(tasks)
+    for i, recs, exc in ex.completed(pool, ex.run_task, tasks):
         if exc is not None:
-            rec = ex.failure_record(tasks[i], ex.one_line(exc))
-        if results is not None:
-            write_record(Path(results), rec)
-        t = tasks[i]
-        say(f"{t['spec']['name']} seed {t['seed']} {t['track']}: {mspec.label}")
-        if rec["status"] != "ok":
-            say(f"  error: {rec['error']['message']}")
-        out[i] = rec
-    return out
+            recs = ex.failure_records(tasks[i], ex.one_line(exc))
+        if key is not None:
+            from .signing import sign_record
+            recs = [sign_record(r, key) for r in recs]
+        for rec in recs:
+            if results is not None:
+                write_record(Path(results), rec)
+            t = tasks[i]
+            say(f"{t['spec']['name']} seed {t['seed']} {rec['track']}: {mspec.label}")
+            if rec["status"] != "ok":
+                say(f"  error: {rec['error']['message']}")
+        out[i] = recs
+    return [r for recs in out for r in recs or []]
 
 
 def load_spec(spec: DatasetSpec, seed: int) -> Dataset:
@@ -304,4 +295,4 @@ def load_spec(spec: DatasetSpec, seed: int) -> Dataset:
 
 
 __all__ = ["evaluate", "run_one", "score", "check_outputs", "EXPECTED_OUTPUT_FORMAT", "TRACKS",
-           "REFERENCES", "OutputError", "parse_seeds", "resolve_class"]
+           "REFERENCES", "OutputError", "parse_seeds"]

@@ -30,7 +30,8 @@ from typing import Any, Callable, Iterator, Sequence
 
 from .dataset import Dataset, in_memory, open_folder
 from .generate import generate, instance_dir, read_manifest
-from .methods import MethodError, MethodSpec, code_hash, resolve_class, scorer_hash
+from .evaluation.confinement import die_with_parent, probe, protect_self
+from .methods import MethodError, MethodSpec, locate, scorer_hash
 from .records import SCHEMA, seal
 from .scoring import REFERENCES
 from .spec import DatasetSpec
@@ -66,17 +67,20 @@ def instance_task(spec: DatasetSpec, seed: int) -> dict[str, Any]:
     return {"spec": _spec_json(spec), "pinned": dict(spec.content_sha256), "seed": int(seed)}
 
 
-def run_description(method: MethodSpec, spec: DatasetSpec, seed: int, track: str, *,
+def run_description(method: MethodSpec, spec: DatasetSpec, seed: int, tracks: Sequence[str], *,
                     code_sha256: str | None, content_sha256: str | None, command: str = "",
-                    limits: dict | None = None, protect: Sequence[str] = (),
-                    private: dict[str, int] | None = None) -> dict[str, Any]:
-    """One run as plain data.  ``private`` holds the instance and test seeds of a private-seed
-    run (simulated in memory, never written to disk)."""
+                    limits: dict | None = None, private: bool = False,
+                    hide: Sequence[str] = ()) -> dict[str, Any]:
+    """The runs of one method on one instance, in ``tracks``, as plain data.
+
+    ``private``: the worker draws fresh instance and test seeds itself (they never exist in
+    the submitting process), simulates the instance in memory, and runs every track on it under
+    full confinement.  ``hide``: more folders the method must not see (a signing key's).
+    """
     return {**instance_task(spec, seed),
-            "method": {"name": method.name, "params": dict(method.params)}, "track": track,
+            "method": {"name": method.name, "params": dict(method.params)}, "tracks": list(tracks),
             "code_sha256": code_sha256, "content_sha256": content_sha256, "command": command,
-            "limits": dict(limits or {}), "protect": [str(p) for p in protect],
-            "private": dict(private) if private else None}
+            "limits": dict(limits or {}), "private": bool(private), "hide": [str(p) for p in hide]}
 
 
 def spec_from_task(task: dict[str, Any]) -> DatasetSpec:
@@ -135,13 +139,9 @@ _held: dict[int, tuple] = {}
 _held_lock = threading.Lock()
 
 
-def _dataset(spec: DatasetSpec, seed: int, private: dict | None) -> tuple[Dataset, dict]:
-    if private:
-        key: tuple = ("memory", json.dumps(spec.to_json(), sort_keys=True),
-                      private["instance_seed"], private["test_seed"])
-    else:
-        folder = generate_here(spec, seed)
-        key = ("folder", str(folder), read_manifest(folder)["content_sha256"])
+def _dataset(spec: DatasetSpec, seed: int) -> tuple[Dataset, dict]:
+    folder = generate_here(spec, seed)
+    key = ("folder", str(folder), read_manifest(folder)["content_sha256"])
     me = threading.get_ident()
     with _held_lock:
         held = _held.pop(me, None)              # let the previous instance go first
@@ -149,9 +149,7 @@ def _dataset(spec: DatasetSpec, seed: int, private: dict | None) -> tuple[Datase
         ds, cache = held[1], held[2]
     else:
         del held
-        ds = (in_memory(spec, private["instance_seed"], test_seed=private["test_seed"]) if private
-              else open_folder(folder))
-        cache = {}
+        ds, cache = open_folder(folder), {}
     with _held_lock:
         _held[me] = (key, ds, cache)
     return ds, cache
@@ -166,19 +164,23 @@ def release_datasets() -> int:
 
 
 def method_code_hash(name: str) -> str:
-    """The code hash a record of method ``name`` carries (a reference row: the scorer's)."""
-    return scorer_hash() if name in REFERENCES else code_hash(resolve_class(name))
+    """The code hash a record of method ``name`` carries (a reference row: the scorer's); the
+    method's files are read, never imported."""
+    return scorer_hash() if name in REFERENCES else locate(name).code_sha256
 
 
-def run_task(task: dict[str, Any]) -> dict[str, Any]:
-    """Task: one run, done wherever it lands; returns the sealed record (written by the caller).
+def run_task(task: dict[str, Any]) -> list[dict[str, Any]]:
+    """Task: the runs of one method on one instance, done wherever it lands; returns the sealed
+    records, one per track (written by the caller).
 
     Raises :class:`TaskError` (without running) when this machine's data or method code differ
-    from the submitter's; method faults are error records, as in :func:`smcbench.evaluate.run_one`.
+    from the submitter's, or when a private-seed task cannot be fully confined here; method
+    faults are error records, as in :func:`smcbench.evaluate.run_one`.
     """
+    import secrets
     from .evaluate import run_one
     host = socket.gethostname()
-    spec, seed, private = spec_from_task(task), int(task["seed"]), task.get("private")
+    spec, seed, private = spec_from_task(task), int(task["seed"]), bool(task.get("private"))
     method = MethodSpec(task["method"]["name"], dict(task["method"]["params"]))
     try:
         code = method_code_hash(method.name)
@@ -188,23 +190,35 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     if expected and code != expected:
         raise TaskError(f"on {host}: method {method.name!r} has code hash {code[:16]} here, the "
                         f"submitter's is {expected[:16]} (another version installed?); not run")
-    ds, cache = _dataset(spec, seed, private)
-    expected = task.get("content_sha256")
-    if not private and expected and ds.content_sha256 != expected:
-        raise TaskError(f"on {host}: dataset {spec.name!r} seed {seed} has content "
-                        f"{ds.content_sha256[:16]} here, the submitter expects {expected[:16]} "
-                        f"(another numpy or CPU?); not run")
-    # the results folder is made read-only for the method where it exists (on a remote worker
-    # it usually does not, and then there is nothing there to protect)
-    protect = [Path(p) for p in task.get("protect") or [] if os.path.isdir(p)]
-    rec = run_one(method, ds, task["track"], seed, task.get("command", ""), task.get("limits"),
-                  cache, protect=protect or None)
     if private:
-        rec = dict(rec)
-        rec["dataset"] = dict(rec["dataset"], private_seed=ds.test_seed,
-                              private_instance_seed=ds.seed)
-        rec = seal(rec)
-    return rec
+        if method.name not in REFERENCES:
+            lacking = probe()
+            if lacking:
+                raise TaskError(f"on {host}: --private-seed needs full confinement of the "
+                                f"method, missing here: {lacking[0]}")
+        # drawn here, where the method's process cannot read them; the instance exists in this
+        # process's memory only, and its truth is simulated again once the predictions are in
+        ds = in_memory(spec, secrets.randbits(63), test_seed=secrets.randbits(63),
+                       observable_only=True)
+        cache: dict = {}
+    else:
+        ds, cache = _dataset(spec, seed)
+        expected = task.get("content_sha256")
+        if expected and ds.content_sha256 != expected:
+            raise TaskError(f"on {host}: dataset {spec.name!r} seed {seed} has content "
+                            f"{ds.content_sha256[:16]} here, the submitter expects {expected[:16]} "
+                            f"(another numpy or CPU?); not run")
+    out = []
+    for track in task["tracks"]:
+        rec = run_one(method, ds, track, seed, task.get("command", ""), task.get("limits"),
+                      cache, require_full=private, hide=task.get("hide") or ())
+        if private:
+            rec = dict(rec)
+            rec["dataset"] = dict(rec["dataset"], private_seed=ds.test_seed,
+                                  private_instance_seed=ds.seed)
+            rec = seal(rec)
+        out.append(rec)
+    return out
 
 
 def worker_environment() -> dict[str, str]:
@@ -236,31 +250,44 @@ def completed(pool: Executor, fn: Callable[[dict], Any],
             fut.cancel()
 
 
-def failure_record(task: dict[str, Any], message: str) -> dict[str, Any]:
-    """The error record of a task that did not come back (refused, or its worker died).
+def failure_records(task: dict[str, Any], message: str) -> list[dict[str, Any]]:
+    """The error records of a task that did not come back (refused, or its worker died).
 
-    It names the data and code the submitter expected, so it sits with the others in results/
-    and is retried by the next ``smcbench reproduce``.
+    They name the data and code the submitter expected, so they sit with the others in
+    results/ and are retried by the next ``smcbench reproduce``.
     """
-    from .evaluate import _versions
-    spec, private = spec_from_task(task), task.get("private") or {}
+    from .evaluate import versions
+    spec = spec_from_task(task)
     name = task["method"]["name"]
     method = {"name": name, "label": MethodSpec(name).label, "params": task["method"]["params"],
               "reference": name in REFERENCES, "code_sha256": task.get("code_sha256"), "code": ""}
     dataset = {"name": spec.name, "version": spec.version, "instance": spec.instance_name,
-               "seed": private.get("instance_seed", task["seed"]),
-               "content_sha256": task.get("content_sha256") or "",
-               "overrides": spec.overrides, "private_seed": private.get("test_seed")}
-    if private:
-        dataset["private_instance_seed"] = private["instance_seed"]
-    world = spec.make_world(private.get("instance_seed", task["seed"]))
-    return seal({"schema": SCHEMA, "method": method, "dataset": dataset, "track": task["track"],
-                 "seed": task["seed"],
-                 "n_contingencies": world.n_contingencies if task["track"] == "known-k" else None,
-                 "versions": _versions(), "command": task.get("command", ""),
-                 "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d"),
-                 "status": "error", "metrics": {}, "timing": {},
-                 "error": {"stage": "worker", "message": message, "log_tail": ""}})
+               "seed": task["seed"], "content_sha256": task.get("content_sha256") or "",
+               "overrides": spec.overrides, "private_seed": None}
+    world = spec.make_world(task["seed"])
+    date = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d")
+    return [seal({"schema": SCHEMA, "method": method, "dataset": dataset, "track": track,
+                  "seed": task["seed"],
+                  "n_contingencies": world.n_contingencies if track == "known-k" else None,
+                  "versions": versions(), "command": task.get("command", ""), "date": date,
+                  "status": "error", "metrics": {}, "timing": {},
+                  "error": {"stage": "worker", "message": message, "log_tail": ""}})
+            for track in task["tracks"]]
+
+
+def _worker_start() -> None:
+    """Initializer of local worker processes: non-dumpable, and gone when the submitter is
+    (SIGKILL of the submitter included: the kernel kills us, a watchdog makes sure)."""
+    protect_self()
+    die_with_parent()
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent:
+                os._exit(1)
+            threading.Event().wait(0.5)
+    threading.Thread(target=watch, daemon=True, name="smcbench-watchdog").start()
 
 
 # -- executors ---------------------------------------------------------------------------------
@@ -284,7 +311,8 @@ def make_executor(kind: str = "process", jobs: int = 1, scheduler: str | None = 
         raise ExecutorError(f"--jobs {jobs!r}: must be a whole number, at least 1")
     if kind == "thread" or jobs == 1:
         return ThreadPoolExecutor(max_workers=jobs, thread_name_prefix="smcbench-run")
-    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_worker_start)
 
 
 def executor_label(pool: Executor) -> str:
@@ -399,4 +427,4 @@ def _probe(address: str, given: str, timeout: float) -> None:
 
 
 __all__ = ["make_executor", "run_task", "prepare_instance", "run_description", "instance_task",
-           "completed", "failure_record", "ExecutorError", "TaskError", "DaskExecutor", "KINDS"]
+           "completed", "failure_records", "ExecutorError", "TaskError", "DaskExecutor", "KINDS"]

@@ -59,10 +59,11 @@ def entry_points() -> dict[str, str]:
 
 def _import_file(path: Path, name: str):
     """Import a method's file; inside a package folder (with ``__init__.py``) as a submodule
-    of it, so that its relative imports (``from ._pipeline import ...``) work."""
+    of it, so that its relative imports (``from ._pipeline import ...``) work.  Only ever
+    called in the method's own (confined) process."""
     path = path.resolve()
     if not path.is_file():
-        raise MethodError(f"method {name!r}: no such file {path.name}")
+        raise MethodError(f"method {name!r}: no such file {path}")
     tag = f"smcbench_user_{hashlib.sha256(str(path.parent).encode()).hexdigest()[:12]}"
     init = path.parent / "__init__.py"
     if init.is_file():
@@ -81,8 +82,9 @@ def _import_file(path: Path, name: str):
     return module
 
 
-def resolve_class(name: str) -> type:
-    """Import the class a method name points to; :class:`MethodError` if it cannot."""
+def target_of(name: str) -> str:
+    """``module:Class`` or ``/abs/file.py:Class`` for a method name (an entry point is looked up
+    in the installed metadata, without importing anything)."""
     target = name
     if ":" not in name:
         eps = entry_points()
@@ -92,72 +94,178 @@ def resolve_class(name: str) -> type:
                               f"entry point ({known})")
         target = eps[name]
     where, _, cls_name = target.rpartition(":")
+    if not where or not cls_name.isidentifier():
+        raise MethodError(f"method {name!r}: expected module:Class or path/to/file.py:Class")
+    if where.endswith(".py"):
+        return f"{Path(where).resolve()}:{cls_name}"
+    return target
+
+
+def resolve_class(name: str, display: str | None = None) -> type:
+    """Import the class a method name points to; :class:`MethodError` if it cannot.
+
+    This executes the method's code: only the method's own confined process calls it; the
+    evaluator uses :func:`locate`, which reads files without running them.
+    """
+    display = display or name
+    where, _, cls_name = target_of(name).rpartition(":")
     try:
         if where.endswith(".py"):
-            module = _import_file(Path(where), name)
+            module = _import_file(Path(where), display)
         else:
             module = importlib.import_module(where)
     except MethodError:
         raise
     except Exception as exc:
-        raise MethodError(f"method {name!r}: import failed ({type(exc).__name__}: "
+        raise MethodError(f"method {display!r}: import failed ({type(exc).__name__}: "
                           f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
     cls = getattr(module, cls_name, None)
     if not inspect.isclass(cls):
-        raise MethodError(f"method {name!r}: {cls_name!r} is not a class in {where}")
+        raise MethodError(f"method {display!r}: {cls_name!r} is not a class in {where}")
     for required in ("fit", "predict"):
         if not callable(getattr(cls, required, None)):
-            raise MethodError(f"method {name!r}: class lacks the required method {required}()")
+            raise MethodError(f"method {display!r}: class lacks the required method {required}()")
     return cls
 
 
-#: smcbench modules whose code shapes a method's scores: the toolkit and the scorer
-SCORER_MODULES = ("graph.py", "partition.py", "scoring.py", "metrics.py", "predictor.py",
-                  "tasks.py")
+@dataclass(frozen=True)
+class MethodSource:
+    """A method's code as files, found without importing it: what is hashed and recorded."""
+
+    name: str
+    target: str
+    path: Path
+    files: tuple[Path, ...]
+
+    @property
+    def code_sha256(self) -> str:
+        return code_hash_of_files(self.files)
+
+    @property
+    def location(self) -> str:
+        return code_location(self.path)
+
+
+def _find_spec(fullname: str, path):
+    """What ``import`` would find for ``fullname`` (the meta-path finders, editable installs
+    included), without executing the module or its packages."""
+    loaded = sys.modules.get(fullname)
+    if loaded is not None and getattr(loaded, "__spec__", None) is not None:
+        return loaded.__spec__
+    for finder in sys.meta_path:
+        find = getattr(finder, "find_spec", None)
+        if find is None:
+            continue
+        try:
+            spec = find(fullname, path, None)
+        except (ImportError, ValueError, TypeError):
+            continue
+        if spec is not None:
+            return spec
+    return None
+
+
+def _module_file(module: str, display: str) -> Path:
+    """The file of ``a.b.c`` on this interpreter's path, found without executing any package."""
+    search = None
+    spec = None
+    parts = module.split(".")
+    for i in range(len(parts)):
+        spec = _find_spec(".".join(parts[:i + 1]), search)
+        if spec is None:
+            raise MethodError(f"method {display!r}: no module named {'.'.join(parts[:i + 1])!r} "
+                              f"on the import path")
+        search = spec.submodule_search_locations
+    if spec is None or not spec.origin or not spec.origin.endswith(".py"):
+        raise MethodError(f"method {display!r}: module {module!r} is not a Python source file")
+    return Path(spec.origin).resolve()
+
+
+def _defines(path: Path, cls_name: str) -> bool:
+    """Whether a file binds ``cls_name`` at its top level (read with ``ast``, not run)."""
+    import ast
+    try:
+        tree = ast.parse(path.read_bytes(), filename=str(path))
+    except (SyntaxError, ValueError):
+        return False
+    for node in tree.body:
+        if isinstance(node, ast.ClassDef) and node.name == cls_name:
+            return True
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            if any((a.asname or a.name.split(".")[0]) == cls_name for a in node.names):
+                return True
+        if isinstance(node, (ast.Assign, ast.AnnAssign)):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            if any(isinstance(t, ast.Name) and t.id == cls_name for t in targets):
+                return True
+    return False
+
+
+def locate(name: str) -> MethodSource:
+    """Find a method's files without importing them; :class:`MethodError` if it cannot.
+
+    Reference rows (``@truth`` ...) are the evaluator's own and have no files here.
+    """
+    target = target_of(name)
+    where, _, cls_name = target.rpartition(":")
+    if where.endswith(".py"):
+        path = Path(where)
+        if not path.is_file():
+            raise MethodError(f"method {name!r}: no such file {path}")
+    else:
+        path = _module_file(where, name)
+    if not _defines(path, cls_name):
+        raise MethodError(f"method {name!r}: {path.name} defines no top-level {cls_name!r}")
+    siblings = sorted(p for p in path.parent.glob("_*.py") if p != path)
+    return MethodSource(name, target, path, (path, *siblings))
+
+
+#: smcbench modules that do not shape a score: the front ends and renderers
+PRESENTATION_MODULES = ("cli.py", "commands.py", "summary.py", "plot.py", "leaderboard.py",
+                        "export.py", "signing.py", "reproduce.py")
 
 
 def _package_dir() -> Path:
     return Path(__file__).resolve().parent
 
 
+def scorer_files() -> list[Path]:
+    """Every module of smcbench that can change a score: all but the front ends (the
+    evaluator, the sandbox, the worlds, the toolkit, the logs reader included)."""
+    pkg = _package_dir()
+    return sorted(p for p in pkg.rglob("*.py")
+                  if not (p.parent == pkg and p.name in PRESENTATION_MODULES)
+                  and "__pycache__" not in p.parts)
+
+
 def scorer_hash() -> str:
-    """SHA-256 of smcbench's toolkit and scoring code (part of every record's code hash)."""
+    """SHA-256 of smcbench's scoring code (part of every record's code hash)."""
     h = hashlib.sha256()
-    for name in SCORER_MODULES:
-        h.update(name.encode() + b"\0" + (_package_dir() / name).read_bytes())
+    pkg = _package_dir()
+    for path in scorer_files():
+        h.update(path.relative_to(pkg).as_posix().encode() + b"\0" + path.read_bytes())
     return h.hexdigest()
 
 
-def code_hash(cls: type) -> str:
-    """SHA-256 identifying the code behind a method's scores.
-
-    It covers the method's source file, its private sibling modules (``_*.py`` beside it, such
-    as the baselines' shared pipeline), and smcbench's toolkit and scorer: a change to any of
-    them changes the hash, so results are recomputed rather than reused.
-    """
+def code_hash_of_files(files: tuple[Path, ...]) -> str:
+    """SHA-256 identifying the code behind a method's scores: the bytes of its files (its
+    source file and its private sibling modules ``_*.py``, such as the baselines' shared
+    pipeline) and smcbench's scoring code; a change to any of them changes the hash."""
     h = hashlib.sha256()
-    try:
-        path = Path(inspect.getsourcefile(cls)).resolve()
-        files = [path] + sorted(p for p in path.parent.glob("_*.py") if p.name != "__init__.py")
-        for f in files:
-            h.update(f.name.encode() + b"\0" + f.read_bytes())
-    except (OSError, TypeError):
-        h.update(repr(cls).encode())
+    for f in files:
+        h.update(f.name.encode() + b"\0" + f.read_bytes())
     h.update(scorer_hash().encode())
     return h.hexdigest()
 
 
-def code_location(cls: type) -> str:
+def code_location(path: Path) -> str:
     """Where the method's code lives, as a repository-relative path when it can be.
 
     Installed baselines (``smcbench/baselines``) are reported as ``baselines/<file>``; other
     files relative to the working folder; anything else by file name only, so that records do
     not depend on where a machine keeps its files.
     """
-    try:
-        path = Path(inspect.getsourcefile(cls)).resolve()
-    except (OSError, TypeError):
-        return ""
+    path = Path(path).resolve()
     pkg = _package_dir()
     for base, prefix in ((pkg / "baselines", "baselines"), (pkg.parent / "baselines", "baselines"),
                          (pkg, "smcbench")):

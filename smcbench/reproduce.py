@@ -22,6 +22,8 @@ from . import executors as ex
 from .evaluate import REFERENCES, TRACKS
 from .leaderboard import write_leaderboard
 from .methods import MethodSpec
+from .evaluation.confinement import remove_stale_cgroups
+from .generate import remove_stale_temporaries
 from .records import RecordError, read_record, record_path, write_record
 from .spec import DatasetSpec, resolve, standard_names
 
@@ -84,6 +86,7 @@ def reproduce(results: Path = Path("results"), leaderboard: Path = Path("leaderb
     of the cluster whose scheduler is at ``scheduler``), or an ``Executor`` given as is.
     """
     say = progress or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    remove_stale_cgroups()
     pool = executor if isinstance(executor, Executor) else ex.make_executor(executor, jobs, scheduler)
     try:
         for warning in getattr(pool, "warnings", []):
@@ -140,28 +143,32 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
     say(f"[reproduce] {kept} records current, {len(tasks)} to run on {where}")
     # 3. run them; the records come back here and are written once each
     cmd = "smcbench reproduce" + (" --quick" if quick else "")
-    Path(results).mkdir(parents=True, exist_ok=True)     # read-only for the first methods too
-    protect = [str(Path(results).resolve())]
-    described = [ex.run_description(t.method, t.spec, t.seed, t.track, code_sha256=codes[t.method.name],
-                                    content_sha256=content[(t.spec.name, t.seed)], command=cmd,
-                                    protect=protect) for t in tasks]
+    Path(results).mkdir(parents=True, exist_ok=True)
+    for folder in [Path(results), *Path(results).iterdir()]:
+        if folder.is_dir():
+            remove_stale_temporaries(folder)      # left by a reproduce that was killed
+    described = [ex.run_description(t.method, t.spec, t.seed, [t.track],
+                                    code_sha256=codes[t.method.name],
+                                    content_sha256=content[(t.spec.name, t.seed)], command=cmd)
+                 for t in tasks]
     failed = skipped
     done = 0
     t0 = time.perf_counter()
-    for i, rec, exc in ex.completed(pool, ex.run_task, described):
+    for i, recs, exc in ex.completed(pool, ex.run_task, described):
         task = tasks[i]
         if exc is not None:
-            rec = ex.failure_record(described[i], ex.one_line(exc))
-        write_record(results, rec)
-        done += 1
-        if rec["status"] != "ok":
-            failed += 1
-            note = f"error: {rec['error']['message']}"
-        else:
-            m = rec["metrics"]
-            note = (f"ARI {m['ari']:.3f}" if m.get("ari") is not None else
-                    f"VF {m.get('visual_field_accuracy') or 0:.3f}") + f", {m['bits_gained']:+.2f} bits"
-        say(f"[{done}/{len(tasks)} {time.perf_counter() - t0:.0f} s] {task.describe()}: {note}")
+            recs = ex.failure_records(described[i], ex.one_line(exc))
+        for rec in recs:
+            write_record(results, rec)
+            done += 1
+            if rec["status"] != "ok":
+                failed += 1
+                note = f"error: {rec['error']['message']}"
+            else:
+                m = rec["metrics"]
+                note = (f"ARI {m['ari']:.3f}" if m.get("ari") is not None else
+                        f"VF {m.get('visual_field_accuracy') or 0:.3f}") + f", {m['bits_gained']:+.2f} bits"
+            say(f"[{done}/{len(tasks)} {time.perf_counter() - t0:.0f} s] {task.describe()}: {note}")
     if skipped:
         say(f"[reproduce] {skipped} runs not attempted: {unprepared} instance(s) could not be prepared")
     write_leaderboard(results, leaderboard, readme=readme, variants=quick)

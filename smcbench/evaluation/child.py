@@ -1,0 +1,139 @@
+"""The method's side of a run: this runs inside the sandbox, under the method's control.
+
+Started as a fresh interpreter, it first writes one byte on its reply pipe (the evaluator then
+observes its confinement), reads the job (observation and query arrays in the declared message
+format of :mod:`smcbench.evaluation.wire`), imports and builds the method, fits and predicts,
+and writes the outputs back in the same format.  Nothing here is trusted by the evaluator: a
+method can replace any of it, so the evaluator bounds and checks every byte of the reply.
+"""
+from __future__ import annotations
+
+import json
+import os
+import resource
+import sys
+import time
+import traceback
+from typing import Any
+
+import numpy as np
+
+from . import wire
+
+#: largest file the method may write (its scratch is memory, this bounds one file)
+FILE_LIMIT = 1 << 30
+
+
+def _describe(value: Any) -> tuple[dict, np.ndarray | None]:
+    """An output as (description, array to send): only plain numeric ndarrays are sent."""
+    if not isinstance(value, np.ndarray):
+        return {"type": type(value).__name__[:60]}, None
+    arr = np.asarray(value)
+    desc = {"type": "ndarray", "dtype": str(arr.dtype)[:40], "shape": list(arr.shape)[:8]}
+    if arr.dtype.kind not in wire.NUMERIC_KINDS or arr.dtype.fields is not None:
+        return desc, None
+    return desc, np.ascontiguousarray(arr)
+
+
+def _summary(method) -> tuple[Any, str | None]:
+    summary = getattr(method, "summary_", None)
+    if summary is None:
+        return None, None
+    if not isinstance(summary, dict):
+        return None, "summary_ must be a dict of JSON scalars"
+
+    def plain(o):
+        if isinstance(o, (np.integer, np.floating, np.bool_)):
+            return o.item()
+        raise TypeError
+    try:
+        text = json.dumps(dict(list(summary.items())[:20]), default=plain, allow_nan=True)
+        return json.loads(text), None
+    except (TypeError, ValueError):
+        return None, "summary_ must map names to JSON scalars (int, float, str, bool)"
+
+
+def main(reply_fd: int) -> None:
+    from smcbench.tasks import Observations, Queries
+    stage = "receive"
+    reply = os.fdopen(reply_fd, "wb")
+    reply.write(b"\x01")           # started: the evaluator observes the sandbox now
+    reply.flush()
+    meta: dict[str, Any] = {}
+    arrays: dict[str, np.ndarray] = {}
+    try:
+        job, data = wire.read_message(sys.stdin.buffer, max_header=1 << 26)
+        sys.stdin.close()
+        if job.get("self_limits"):           # no cgroup here: per-process limits only
+            limit = int(job["memory_limit_mb"]) << 20
+            resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+        resource.setrlimit(resource.RLIMIT_FSIZE, (FILE_LIMIT, FILE_LIMIT))
+        stage = "import"
+        from smcbench.methods import build, resolve_class
+        cls = resolve_class(job["target"], display=job["name"])
+        method = build(cls, job["seed"], job["n_contingencies"], job["params"], job["name"])
+
+        def obs(split: str) -> Observations:
+            cols = {c: data[f"{split}.{c}"] for c in ("t", "episode", "motor", "command", "sensor")}
+            return Observations.adopt(cols, job["description"])
+        train, test = obs("train"), obs("test")
+        queries = None
+        if job.get("queries"):
+            q = job["queries"]
+            queries = Queries(step=data["queries.step"], target=data["queries.target"],
+                              n_outcomes=int(q["n_outcomes"]),
+                              alphabet={k: data[f"queries.alphabet.{k}"] for k in q["alphabet"]},
+                              description=job["description"])
+        del data
+        outputs: dict[str, Any] = {}
+        timings: dict[str, float] = {}
+        stage = "fit"
+        t0, c0 = time.perf_counter(), time.process_time()
+        fitted = method.fit(train)
+        timings["fit_s"], timings["fit_cpu_s"] = time.perf_counter() - t0, time.process_time() - c0
+        if fitted is not method:
+            raise TypeError("fit() must return self")
+        stage = "predict"
+        t0 = time.perf_counter()
+        outputs["labels_train"] = method.predict(train)
+        outputs["labels_test"] = method.predict(test)
+        if job.get("want_map") and callable(getattr(method, "visual_field_map", None)):
+            stage = "visual_field_map"
+            outputs["visual_field_map"] = method.visual_field_map()
+        if queries is not None and callable(getattr(method, "predict_log_proba", None)):
+            stage = "predict_log_proba"
+            outputs["log_proba"] = method.predict_log_proba(queries)
+        timings["predict_s"] = time.perf_counter() - t0
+        summary, summary_error = _summary(method)
+        stage = "reply"
+        described = {}
+        for name, value in outputs.items():
+            described[name], arr = _describe(value)
+            if arr is not None:
+                arrays[name] = arr
+        meta = {"ok": True, "outputs": described, "timings": timings, "summary": summary,
+                "summary_error": summary_error}
+    except MemoryError:
+        meta, arrays = {"ok": False, "stage": stage,
+                        "error": "exceeded the memory limit (MemoryError)"}, {}
+    except BaseException as exc:  # noqa: BLE001 - everything a method raises is reported
+        meta, arrays = {"ok": False, "stage": stage, **_error(exc)}, {}
+    try:
+        wire.write_message(reply, meta, arrays)
+        reply.close()
+    except Exception:
+        pass
+    os._exit(0)  # skip interpreter teardown: nothing a method registered runs after the reply
+
+
+def _error(exc: BaseException) -> dict[str, str]:
+    """The error, one line naming the innermost frame, and the whole traceback."""
+    tb = traceback.extract_tb(exc.__traceback__)
+    where = f" at {os.path.basename(tb[-1].filename)}:{tb[-1].lineno}" if tb else ""
+    msg = str(exc).splitlines()[0] if str(exc) else ""
+    full = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    return {"error": f"{type(exc).__name__}: {msg}{where}"[:300], "traceback": full[-4000:]}
+
+
+BOOT = ("import json, os, sys; sys.path[:] = json.loads(os.environ.pop('SMCBENCH_CHILD_PATH')); "
+        "from smcbench.evaluation.child import main; main(int(sys.argv[1]))")
