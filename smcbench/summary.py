@@ -50,13 +50,14 @@ def instance_summary(folder: Path) -> str:
 def log_info(path: Path, as_json: bool = False) -> str:
     r = LogReader(path)
     info = {"file": str(path), "library": r.library, "split": r.metadata.get("split"),
-            "steps": int(r.metadata.get("n_steps", 0)), "spec": r.spec(),
+            "steps": r.n_steps(), "spec": r.spec(),
             "channels": {t: {"messages": r.message_counts.get(t, 0),
                              "columns": [c.to_json() for c in r.columns(t)]} for t in r.topics}}
     if as_json:
         return json.dumps(info, indent=2, sort_keys=True)
     lines = [f"{path}: smcbench log ({r.library}), split {info['split']}, {info['steps']} steps",
-             f"  dataset {info['spec']['name']} v{info['spec']['version']} world {info['spec']['world']}"]
+             f"  dataset {info['spec'].get('name')} v{info['spec'].get('version')} "
+             f"world {info['spec'].get('world')}"]
     for t in r.topics:
         cols = ", ".join(f"{c.name}:{c.dtype}{list(c.shape) if c.shape else ''}" for c in r.columns(t))
         lines.append(f"  {t:<20} {r.message_counts.get(t, 0):>5} batches  {cols}")

@@ -15,10 +15,16 @@ from pathlib import Path
 from typing import Iterable, Iterator
 
 import numpy as np
-from mcap.reader import make_reader
+import zstandard
+from mcap.reader import SeekingReader
 
 from .wire import Column, WireError, check_schema, columns_from_json, decode
-from .writer import PROFILE
+from .writer import BATCH_ROWS, MAX_CHUNK_BYTES, PROFILE
+
+#: zstd cannot regenerate more than 128 KiB from a 4-byte block (an RLE block): no chunk's
+#: records decompress to more than this many times their compressed bytes
+ZSTD_MAX_RATIO = 32768
+_CHUNK_OPCODE = 0x06
 
 
 class LogError(ValueError):
@@ -39,10 +45,12 @@ class LogReader:
         self._check_crcs()
         try:
             with open(self.path, "rb") as f:
-                reader = make_reader(f)
+                reader = self._reader(f)
                 header = reader.get_header()
                 summary = reader.get_summary()
                 metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+                if summary is not None:
+                    self._chunks = self._check_chunks(f, summary)
         except LogError:
             raise
         except Exception as exc:  # the mcap library raises many kinds; all mean "bad file"
@@ -63,6 +71,9 @@ class LogReader:
             except WireError as exc:
                 raise self._error(f"channel {ch.topic!r}: {exc}") from None
             self._channels[ch.topic] = (ch.id, cols)
+        if "rows" in self.metadata:            # every declared row count, bounded up front
+            for topic in self.topics:
+                self.rows(topic)
         self.message_counts = {ch.topic: summary.statistics.channel_message_counts.get(ch.id, 0)
                                for ch in summary.channels.values()} if summary.statistics else {}
 
@@ -97,6 +108,57 @@ class LogReader:
             (data_crc,) = struct.unpack_from("<I", data_end, 9)
             self._fail_if(data_crc == 0 or _crc32(f, 0, end) != data_crc,
                           "data section CRC mismatch (corrupted)")
+        self._data_end = end
+
+    def _reader(self, f) -> SeekingReader:
+        # no record can be longer than the file: a declared length beyond it fails before
+        # anything is allocated for it
+        return SeekingReader(f, validate_crcs=True, record_size_limit=self.path.stat().st_size)
+
+    def _check_chunks(self, f, summary) -> dict[int, list[int]]:
+        """Check every chunk's declared sizes before any chunk is read or decompressed.
+
+        A chunk's record must lie inside the data section and agree with its index; its
+        uncompressed size must fit what its compressed bytes can hold (``ZSTD_MAX_RATIO``) and
+        the writer's largest chunk (``MAX_CHUNK_BYTES``); the zstd frame's own content size, if
+        it declares one, must be that size.  Returns channel id -> uncompressed sizes of the
+        chunks holding its messages (what bounds a table's rows).
+        """
+        per_channel: dict[int, list[int]] = {}
+        for ci in summary.chunk_indexes:
+            at = ci.chunk_start_offset
+            where = f"chunk at byte {at}"
+            self._fail_if(at < 8 or at + ci.chunk_length > self._data_end or ci.chunk_length < 9 + 40,
+                          f"{where} lies outside the data section")
+            f.seek(at)
+            head = f.read(9 + 32)
+            opcode, length, _, _, usize, _, clen = struct.unpack_from("<BQQQQII", head)
+            self._fail_if(opcode != _CHUNK_OPCODE or length != ci.chunk_length - 9 or clen > 16,
+                          f"{where} is not the chunk its index describes")
+            compression = f.read(clen)
+            (records,) = struct.unpack("<Q", f.read(8))
+            self._fail_if(9 + 32 + clen + 8 + records != ci.chunk_length
+                          or records != ci.compressed_size or usize != ci.uncompressed_size
+                          or compression != ci.compression.encode(),
+                          f"{where} is not the chunk its index describes")
+            if compression == b"zstd":
+                bound = min(MAX_CHUNK_BYTES, ZSTD_MAX_RATIO * records)
+            elif compression == b"":
+                bound = records
+            else:
+                raise self._error(f"{where} uses compression {compression[:16]!r}, expected zstd")
+            self._fail_if(usize > bound, f"{where} declares {usize} uncompressed bytes from "
+                                         f"{records} compressed, at most {bound}")
+            if compression == b"zstd":
+                try:
+                    declared = zstandard.frame_content_size(f.read(min(records, 18)))
+                except zstandard.ZstdError:
+                    raise self._error(f"{where} does not hold a zstd frame") from None
+                self._fail_if(declared not in (-1, usize),
+                              f"{where}'s zstd frame declares {declared} bytes, the chunk {usize}")
+            for channel_id in ci.message_index_offsets:
+                per_channel.setdefault(channel_id, []).append(usize)
+        return per_channel
 
     # -- errors --------------------------------------------------------------------------------
     def _error(self, msg: str) -> LogError:
@@ -117,9 +179,19 @@ class LogReader:
 
     def spec(self) -> dict:
         try:
-            return json.loads(self.metadata["spec"])
+            spec = json.loads(self.metadata["spec"])
         except (KeyError, ValueError):
             raise self._error("metadata holds no valid dataset spec") from None
+        if not isinstance(spec, dict):
+            raise self._error("metadata holds no valid dataset spec (not an object)")
+        return spec
+
+    def n_steps(self) -> int:
+        """Steps of the split as the writer recorded them (0 if not recorded)."""
+        text = self.metadata.get("n_steps", "0")
+        if not text.isdigit() or len(text) > 18:
+            raise self._error(f"metadata field 'n_steps' is not a step count ({text[:40]!r})")
+        return int(text)
 
     def batches(self, topic: str) -> Iterator[tuple[int, list[np.ndarray]]]:
         """Yield ``(first_row, arrays)`` per batch of one table, in row order, one chunk at a time.
@@ -131,12 +203,12 @@ class LogReader:
         expected = 0
         try:
             with open(self.path, "rb") as f:
-                reader = make_reader(f, validate_crcs=True)
+                reader = self._reader(f)
                 # log-time order (batches' log times increase with their first row) reads one
                 # chunk at a time; mcap's file order (log_time_order=False) queues every chunk's
                 # messages before yielding the first one: the whole table in memory.
                 for _, channel, message in reader.iter_messages(topics=[topic], log_time_order=True):
-                    offset, count, arrays = decode(message.data, cols)
+                    offset, count, arrays = decode(message.data, cols, max_rows=BATCH_ROWS)
                     if offset != expected:
                         raise WireError(f"batch at row {offset} follows row {expected}")
                     expected += count
@@ -159,9 +231,25 @@ class LogReader:
             return None
         except ValueError:
             raise self._error("metadata field 'rows' is not valid JSON") from None
-        if not isinstance(rows, dict) or topic not in rows or not isinstance(rows[topic], int):
+        if not isinstance(rows, dict) or topic not in rows or not isinstance(rows[topic], int) \
+                or isinstance(rows[topic], bool):
             raise self._error(f"metadata field 'rows' lacks table {topic!r}")
-        return rows[topic]
+        n = rows[topic]
+        self._fail_if(n < 0, f"metadata says table {topic!r} holds {n} rows")
+        cap = self._row_capacity(topic)
+        self._fail_if(n > cap, f"metadata says table {topic!r} holds {n if n < 10**18 else 'over 10**18'} "
+                               f"rows, its chunks hold at most {cap}")
+        return n
+
+    def _row_capacity(self, topic: str) -> int:
+        """The most rows a table's chunks can hold: per chunk, a batch of at most
+        ``BATCH_ROWS`` rows whose bytes fit the chunk's (bounded) uncompressed size."""
+        channel_id, cols = self._channels[topic]
+        row_bytes = sum(np.dtype(c.dtype).itemsize * c.width for c in cols)
+        sizes = self._chunks.get(channel_id, [])
+        if row_bytes == 0:
+            return BATCH_ROWS * len(sizes)
+        return sum(min(BATCH_ROWS, size // row_bytes) for size in sizes)
 
     def table(self, topic: str) -> dict[str, np.ndarray]:
         """Decode every batch of one table into contiguous arrays.

@@ -18,6 +18,7 @@ fields.  Column shapes beyond the row axis are carried in the channel metadata.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +38,9 @@ PROTO_TYPES = {
 }
 _BY_PROTO = {v[0]: k for k, v in PROTO_TYPES.items()}
 FIRST_COLUMN_FIELD = 3
+#: bounds on a column description read from a file: dimensions of a row, and bytes of a row
+MAX_ROW_DIMS = 8
+MAX_ROW_BYTES = 32 << 20
 
 
 class WireError(ValueError):
@@ -53,7 +57,7 @@ class Column:
 
     @property
     def width(self) -> int:
-        return int(np.prod(self.shape, dtype=np.int64)) if self.shape else 1
+        return math.prod(self.shape)   # exact (no int64 overflow for a hostile shape)
 
     def to_json(self) -> dict:
         return {"name": self.name, "dtype": self.dtype, "shape": list(self.shape)}
@@ -89,8 +93,12 @@ def columns_from_json(text: str) -> list[Column]:
     except (ValueError, KeyError, TypeError) as exc:
         raise WireError(f"malformed column description ({exc})") from None
     for c in cols:
-        if c.dtype not in PROTO_TYPES or any(s < 0 for s in c.shape):
-            raise WireError(f"column {c.name!r}: unsupported dtype or shape {c.dtype}{c.shape}")
+        if c.dtype not in PROTO_TYPES or any(s < 0 for s in c.shape) or len(c.shape) > MAX_ROW_DIMS:
+            raise WireError(f"column {c.name[:40]!r}: unsupported dtype or shape {c.dtype[:20]}"
+                            f"{c.shape if len(c.shape) <= MAX_ROW_DIMS else '(...)'}")
+        if c.width * np.dtype(c.dtype).itemsize > MAX_ROW_BYTES:
+            raise WireError(f"column {c.name[:40]!r}: a row of {c.width} x {c.dtype} exceeds "
+                            f"{MAX_ROW_BYTES} bytes")
     return cols
 
 
@@ -170,8 +178,12 @@ def _read_varint(buf: bytes, pos: int) -> tuple[int, int]:
         shift += 7
 
 
-def decode(buf: bytes, cols: list[Column]) -> tuple[int, int, list[np.ndarray]]:
-    """Parse one batch message into (offset, count, arrays), checking every length."""
+def decode(buf: bytes, cols: list[Column], max_rows: int | None = None) -> tuple[int, int, list[np.ndarray]]:
+    """Parse one batch message into (offset, count, arrays), checking every length.
+
+    Every declared size is checked before use: field lengths against the message, the row
+    count against ``max_rows`` and each column's bytes against ``count`` rows of its shape.
+    """
     pos, fields = 0, {}
     while pos < len(buf):
         key, pos = _read_varint(buf, pos)
@@ -189,13 +201,18 @@ def decode(buf: bytes, cols: list[Column]) -> tuple[int, int, list[np.ndarray]]:
             pos += length
         else:
             raise WireError(f"unexpected wire type {wire} for field {number}")
-    if 1 not in fields or 2 not in fields or isinstance(fields[1], tuple):
+    if 1 not in fields or 2 not in fields or isinstance(fields[1], tuple) or isinstance(fields[2], tuple):
         raise WireError("batch message lacks its offset/count header")
     offset = int(np.frombuffer(fields[1], "<u8")[0])
     count = int(np.frombuffer(fields[2], "<u8")[0])
+    if max_rows is not None and count > max_rows:
+        raise WireError(f"batch declares {count} rows, at most {max_rows} per batch")
     arrays = []
     for i, col in enumerate(cols):
-        start, length = fields.get(FIRST_COLUMN_FIELD + i, (0, 0))
+        field = fields.get(FIRST_COLUMN_FIELD + i, (0, 0))
+        if not isinstance(field, tuple):
+            raise WireError(f"column {col.name!r} is not a length-delimited field")
+        start, length = field
         dtype = np.dtype(col.dtype).newbyteorder("<")
         if length != count * col.width * dtype.itemsize:
             raise WireError(f"column {col.name!r} holds {length} bytes, expected "

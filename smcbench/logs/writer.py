@@ -28,6 +28,9 @@ PERIOD_NS = 1_000_000
 #: rows per batch message (4096-16384) and an upper bound on a batch's bytes
 BATCH_ROWS = 16384
 BATCH_BYTES = 8 << 20
+#: the largest chunk (uncompressed) a writer may produce and a reader accepts: one batch of at
+#: most ``BATCH_BYTES`` (or one row, if a row is larger) plus its records, with ample room
+MAX_CHUNK_BYTES = 64 << 20
 
 
 def temporary_path(path: Path) -> Path:
@@ -154,8 +157,12 @@ class LogWriter:
             batch = [np.concatenate([p[i] for p in take]) if len(take) > 1 else take[0][i]
                      for i in range(len(t.columns))]
         log_time = t.written * PERIOD_NS
+        data = encode(t.written, batch)
+        if len(data) > MAX_CHUNK_BYTES // 2:     # readers refuse chunks beyond MAX_CHUNK_BYTES
+            raise WireError(f"a batch of {n} rows takes {len(data)} bytes, more than "
+                            f"{MAX_CHUNK_BYTES // 2} (rows too large)")
         self._writer.add_message(t.channel_id, log_time=log_time, publish_time=log_time,
-                                 data=encode(t.written, batch), sequence=t.batches)
+                                 data=data, sequence=t.batches)
         self._writer.flush()  # one batch per chunk: tables can be read separately
         t.parts, t.buffered, t.written, t.batches = rest, t.buffered - n, t.written + n, t.batches + 1
 
