@@ -11,7 +11,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .generate import content_sha256, generate, instance_dir, read_manifest, simulate
+from .generate import VerifyError, content_sha256, generate, instance_dir, read_manifest, simulate
 from .logs import LogReader, table_hash
 from .spec import DatasetSpec, SpecError, resolve
 from .tasks import Observations, Queries, Truth
@@ -99,6 +99,12 @@ def open_folder(folder: str | Path) -> Dataset:
                        params=raw["params"], description=raw.get("description", ""),
                        evaluation=raw.get("evaluation", {}), overrides=raw.get("overrides", {}),
                        per_seed=raw.get("per_seed", {}))
+    try:
+        spec.make_world(manifest["seed"])
+    except (KeyError, TypeError, ValueError) as exc:
+        msg = exc.args[0] if exc.args and isinstance(exc.args[0], str) else str(exc)
+        raise VerifyError(f"{folder / 'manifest.json'}: spec does not describe a valid world "
+                          f"({msg.splitlines()[0][:160] if msg else type(exc).__name__})") from None
     return Dataset(spec, int(manifest["seed"]), _file_source(folder), path=folder, manifest=manifest)
 
 

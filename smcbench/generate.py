@@ -269,30 +269,172 @@ def _write_json_atomic(path: Path, obj: dict) -> None:
     os.replace(tmp, path)
 
 
+#: the files an instance folder holds besides its manifest: exactly one log per split
+EXPECTED_FILES = tuple(f"{split}.mcap" for split in SPLITS)
+_HEX64 = re.compile(r"[0-9a-f]{64}")
+
+
+def _canonical(obj) -> str:
+    return json.dumps(obj, sort_keys=True)
+
+
 def read_manifest(folder: Path) -> dict:
+    """The manifest of an instance folder, checked for structure (not yet against the logs).
+
+    Every field the package reads is checked for its type, the file list must name exactly
+    the expected split logs (no other names, nothing outside the folder), and the total
+    content hash must be the one of the splits' hashes; anything else is a one-line
+    :class:`VerifyError` naming the manifest.
+    """
     path = Path(folder) / "manifest.json"
     try:
         manifest = json.loads(path.read_text())
     except FileNotFoundError:
         raise VerifyError(f"{path}: no manifest (generation incomplete?)") from None
     except (OSError, ValueError) as exc:
-        raise VerifyError(f"{path}: unreadable manifest ({exc})") from None
-    for key in ("files", "splits", "spec", "seed", "content_sha256"):
-        if key not in manifest:
-            raise VerifyError(f"{path}: manifest lacks field {key!r}")
+        raise VerifyError(f"{path}: unreadable manifest ({_one_line(exc)})") from None
+    _check_manifest(path, manifest)
     return manifest
 
 
+def _one_line(exc: BaseException) -> str:
+    return (str(exc).splitlines() or [type(exc).__name__])[0][:200]
+
+
+def _check_manifest(path: Path, m) -> None:
+    def fail(msg: str):
+        raise VerifyError(f"{path}: {msg}")
+
+    def is_int(x) -> bool:
+        return isinstance(x, int) and not isinstance(x, bool) and x >= 0
+
+    def is_hex(x) -> bool:
+        return isinstance(x, str) and _HEX64.fullmatch(x) is not None
+
+    if not isinstance(m, dict):
+        fail("a manifest must be a JSON object")
+    for key in ("files", "splits", "spec", "seed", "content_sha256"):
+        if key not in m:
+            fail(f"manifest lacks field {key!r}")
+    if not is_int(m["seed"]):
+        fail(f"field 'seed' must be a non-negative integer, not {m['seed']!r:.40}")
+    if not is_hex(m["content_sha256"]):
+        fail("field 'content_sha256' must be a SHA-256 in hex")
+    spec = m["spec"]
+    if not isinstance(spec, dict):
+        fail("field 'spec' must be an object")
+    for key in ("name", "version", "world"):
+        if not isinstance(spec.get(key), str):
+            fail(f"field 'spec' lacks a string {key!r}")
+    for key in ("params", "evaluation", "overrides", "per_seed"):
+        if not isinstance(spec.get(key, {}), dict):
+            fail(f"field 'spec.{key}' must be an object")
+    from .worlds import WORLDS
+    if spec["world"] not in WORLDS:
+        fail(f"unknown world {spec['world']!r:.40}")
+    files = m["files"]
+    if not isinstance(files, dict):
+        fail("field 'files' must be an object")
+    for name in files:
+        if "/" in name or "\\" in name or name in ("", ".", "..") or name.startswith("."):
+            fail(f"manifest names a file outside the folder or hidden: {name!r:.80}")
+    if sorted(files) != sorted(EXPECTED_FILES):
+        fail(f"manifest lists files {sorted(files)!r:.120}, expected exactly "
+             f"{' and '.join(EXPECTED_FILES)}")
+    for name, info in files.items():
+        if not isinstance(info, dict) or not is_hex(info.get("sha256")) or not is_int(info.get("bytes")):
+            fail(f"entry {name!r} of field 'files' needs a hex 'sha256' and an integer 'bytes'")
+    splits = m["splits"]
+    if not isinstance(splits, dict):
+        fail("field 'splits' must be an object")
+    if sorted(splits) != sorted(SPLITS):
+        fail(f"manifest lists splits {sorted(splits)!r:.120}, expected exactly {' and '.join(SPLITS)}")
+    for split, info in splits.items():
+        if not isinstance(info, dict) or not is_hex(info.get("content_sha256")):
+            fail(f"split {split!r} needs a hex 'content_sha256'")
+        for key in ("steps", "episodes") + (("queries",) if split == "test" else ()):
+            if not is_int(info.get(key)):
+                fail(f"split {split!r} needs an integer {key!r}")
+    if content_sha256({s: splits[s]["content_sha256"] for s in SPLITS}) != m["content_sha256"]:
+        fail("field 'content_sha256' is not the hash of its splits' content hashes")
+
+
+def _standard_spec(path: Path, manifest: dict) -> DatasetSpec | None:
+    """The standard dataset (with the manifest's overrides) the manifest claims, or None for a
+    spec of another name; refuses a manifest whose spec is not exactly that dataset's."""
+    from .spec import SpecError, resolve, standard_names
+    raw = manifest["spec"]
+    name = raw["name"]
+    if name not in standard_names():
+        return None
+    try:
+        spec = resolve(name, raw.get("overrides") or None)
+    except SpecError as exc:
+        raise VerifyError(f"{path}: spec is no valid variant of dataset {name!r} ({_one_line(exc)})") from None
+    if _canonical(spec.to_json()) != _canonical(raw):
+        raise VerifyError(f"{path}: spec differs from dataset {name!r} "
+                          f"{'with its overrides' if spec.overrides else 'v' + spec.version}")
+    return spec
+
+
+def _check_logs(folder: Path, manifest: dict, deep: bool) -> None:
+    """Each expected log against the manifest: size, SHA-256, its own metadata (spec, seed,
+    split and steps) and, if ``deep``, its decoded content hash."""
+    spec_json = _canonical(manifest["spec"])
+    for split in SPLITS:
+        name = f"{split}.mcap"
+        path = folder / name
+        info = manifest["files"][name]
+        if not path.is_file():
+            raise VerifyError(f"{path}: missing")
+        size = path.stat().st_size
+        if size != info["bytes"]:
+            raise VerifyError(f"{path}: {size} bytes, the manifest says {info['bytes']}")
+        if file_sha256(path) != info["sha256"]:
+            raise VerifyError(f"{path}: SHA-256 does not match the manifest")
+        try:
+            log = LogReader(path)
+            meta = log.metadata
+            if _canonical(log.spec()) != spec_json:
+                raise VerifyError(f"{path}: the log's spec differs from the manifest's")
+            if meta.get("seed") != str(manifest["seed"]):
+                raise VerifyError(f"{path}: the log is of seed {meta.get('seed')!r:.40}, the manifest "
+                                  f"says {manifest['seed']}")
+            if meta.get("split") != split:
+                raise VerifyError(f"{path}: the log holds split {meta.get('split')!r:.40}, "
+                                  f"expected {split!r}")
+            steps = manifest["splits"][split]["steps"]
+            if log.n_steps() != steps:
+                raise VerifyError(f"{path}: the log holds {log.n_steps()} steps, the manifest says {steps}")
+            digest = log.content_hash() if deep else None
+        except LogError as exc:
+            raise VerifyError(str(exc)) from None
+        if deep and digest != manifest["splits"][split]["content_sha256"]:
+            raise VerifyError(f"{path}: decoded content does not match the manifest's hash")
+
+
+def _check_pinned(path: Path, manifest: dict, spec: DatasetSpec | None) -> None:
+    pinned = spec.content_sha256.get(str(manifest["seed"])) if spec is not None else None
+    if pinned and manifest["content_sha256"] != pinned:
+        raise VerifyError(f"{path}: content {manifest['content_sha256'][:16]} differs from the "
+                          f"pinned hash of dataset {spec.name!r} seed {manifest['seed']}")
+
+
 def _complete(folder: Path, spec: DatasetSpec, seed: int) -> bool:
-    """A quick check (sizes, spec, seed) that a folder already holds this instance."""
+    """Whether a folder already holds this instance: the manifest is this spec's and seed's,
+    and the logs' files, metadata and decoded content match it (and the pinned hash, for a
+    standard dataset); anything else regenerates."""
+    folder = Path(folder)
     try:
         m = read_manifest(folder)
+        if (_canonical(m["spec"]) != _canonical(spec.to_json()) or m["seed"] != seed
+                or m.get("format_version") != FORMAT_VERSION):
+            return False
+        _check_pinned(folder / "manifest.json", m, spec)
+        _check_logs(folder, m, deep=True)
     except VerifyError:
         return False
-    if m["spec"] != spec.to_json() or m["seed"] != seed or m.get("format_version") != FORMAT_VERSION:
-        return False
-    return all((folder / name).is_file() and (folder / name).stat().st_size == info["bytes"]
-               for name, info in m["files"].items())
+    return True
 
 
 class VerifyError(ValueError):
@@ -300,7 +442,16 @@ class VerifyError(ValueError):
 
 
 def verify(folder: str | os.PathLike, deep: bool = True) -> dict:
-    """Check every file's SHA-256 against the manifest and, if ``deep``, the decoded content.
+    """Check a dataset folder against what it must contain, not what its manifest says.
+
+    The manifest must be well formed and list exactly the split logs; for a standard dataset
+    its spec must be that dataset's (with its overrides) and its content hash the pinned one
+    of its seed.  Each log must have the manifest's size and SHA-256 and carry the manifest's
+    spec, seed and split in its own metadata.  With ``deep`` (the default) each log's tables
+    are decoded and hashed and must match the manifest's content hashes: only deep
+    verification proves the content.  ``deep=False`` (``smcbench verify --quick``) checks the
+    structure, each file's SHA-256 against the manifest and the logs' metadata, so it detects
+    damage to the files but takes the manifest's content hashes on trust.
 
     Returns the manifest; raises :class:`VerifyError` naming the first file at fault.
     """
@@ -308,20 +459,10 @@ def verify(folder: str | os.PathLike, deep: bool = True) -> dict:
     if not folder.is_dir():
         raise VerifyError(f"{folder}: not a dataset folder")
     manifest = read_manifest(folder)
-    for name, info in sorted(manifest["files"].items()):
-        path = folder / name
-        if not path.is_file():
-            raise VerifyError(f"{path}: missing")
-        if file_sha256(path) != info["sha256"]:
-            raise VerifyError(f"{path}: SHA-256 does not match the manifest")
-        if deep:
-            try:
-                digest = LogReader(path).content_hash()
-            except LogError as exc:
-                raise VerifyError(str(exc)) from None
-            split = name.removesuffix(".mcap")
-            if digest != manifest["splits"][split]["content_sha256"]:
-                raise VerifyError(f"{path}: decoded content does not match the manifest's hash")
+    path = folder / "manifest.json"
+    spec = _standard_spec(path, manifest)
+    _check_logs(folder, manifest, deep)
+    _check_pinned(path, manifest, spec)
     return manifest
 
 
