@@ -25,6 +25,8 @@ from .writer import BATCH_ROWS, MAX_CHUNK_BYTES, PROFILE
 #: records decompress to more than this many times their compressed bytes
 ZSTD_MAX_RATIO = 32768
 _CHUNK_OPCODE = 0x06
+#: decoded bytes a content hash may hold to decode a table once instead of once per column
+CONTENT_HASH_MEMORY = 256 << 20
 
 
 class LogError(ValueError):
@@ -277,22 +279,29 @@ class LogReader:
         self._fail_if(len(lengths) > 1, f"table {topic!r}: columns of unequal length")
         return out
 
-    def content_hash(self, topics: Iterable[str] | None = None) -> str:
+    def content_hash(self, topics: Iterable[str] | None = None,
+                     memory: int = CONTENT_HASH_MEMORY) -> str:
         """:func:`~smcbench.logs.writer.table_hash` of the decoded tables, in bounded memory.
 
-        The hash covers each column's bytes in turn, so the table is decoded once per column
-        (one chunk in memory at a time) instead of being held whole.
+        The hash covers each column's bytes in turn.  A table whose chunks decompress to at
+        most ``memory`` bytes (as their checked sizes declare) is decoded once and held while
+        its columns are hashed; a larger one is decoded once per column, one chunk in memory
+        at a time.  Either way memory stays below ``memory`` plus one chunk.
         """
         h = hashlib.sha256()
         for topic in sorted(self.topics if topics is None else topics):
             cols = self.columns(topic)
             rows = self.rows(topic)
+            held = None
+            if sum(self._chunks.get(self._channels[topic][0], [])) <= memory:
+                held = [arrays for _, arrays in self.batches(topic)]
             if rows is None:
-                rows = sum(len(a[0]) if a else 0 for _, a in self.batches(topic))
+                rows = sum(len(a[0]) if a else 0 for a in
+                           (held if held is not None else (a for _, a in self.batches(topic))))
             for i, c in enumerate(cols):
                 shape = (rows,) + c.shape
                 h.update(f"{topic}\0{c.name}\0{c.dtype}\0{shape}\0".encode())
-                for _, arrays in self.batches(topic):
+                for arrays in held if held is not None else (a for _, a in self.batches(topic)):
                     h.update(np.ascontiguousarray(arrays[i]).data)
         return h.hexdigest()
 
