@@ -126,6 +126,9 @@ class LogReader:
         it declares one, must be that size.  Returns channel id -> uncompressed sizes of the
         chunks holding its messages (what bounds a table's rows).
         """
+        # without chunk indexes mcap falls back to reading the file linearly, chunks unchecked
+        self._fail_if(summary.channels and not summary.chunk_indexes,
+                      "MCAP summary has no chunk index (not written by smcbench)")
         per_channel: dict[int, list[int]] = {}
         for ci in summary.chunk_indexes:
             at = ci.chunk_start_offset

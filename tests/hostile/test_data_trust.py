@@ -480,3 +480,27 @@ def test_open_folder_refuses_a_manifest_whose_spec_is_no_world(wall):
     with pytest.raises(VerifyError, match="spec does not describe a valid world") as exc:
         smcbench.load(wall)
     _one_line_naming(exc.value, wall / "manifest.json")
+
+
+def test_content_hash_is_the_same_held_or_decoded_per_column(small_instances):
+    r = LogReader(small_instances["objects"] / "train.mcap")
+    assert r.content_hash(memory=0) == r.content_hash() == _manifest(small_instances["objects"])["splits"]["train"]["content_sha256"]
+
+
+def test_a_log_without_chunk_indexes_is_refused_rather_than_read_unchecked(tmp_path):
+    """mcap reads such a file linearly, decompressing chunks whose sizes nobody checked."""
+    from smcbench.logs.wire import columns_of, columns_to_json, encode, schema
+    cols = columns_of({"v": np.zeros(3)})
+    buf = io.BytesIO()
+    w = Writer(buf, use_chunking=False, enable_crcs=True, enable_data_crcs=True)
+    w.start(profile=PROFILE, library="test")
+    sid = w.register_schema("smcbench.t.T", "protobuf", schema("smcbench.t", "T", cols))
+    cid = w.register_channel("/obs", "protobuf", sid, metadata={"columns": columns_to_json(cols)})
+    w.add_message(cid, log_time=0, publish_time=0, data=encode(0, [np.zeros(3)]))
+    w.add_metadata("smcbench", {"spec": "{}"})
+    w.finish()
+    path = tmp_path / "unchunked.mcap"
+    path.write_bytes(buf.getvalue())
+    with pytest.raises(LogError, match="MCAP summary has no chunk index") as exc:
+        LogReader(path).table("/obs")
+    _one_line_naming(exc.value, path)
