@@ -92,7 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("verify", help="check a dataset folder against its manifest")
     s.add_argument("dir", nargs="+", help="instance folder(s)")
-    s.add_argument("--quick", action="store_true", help="file hashes only, skip decoding")
+    s.add_argument("--quick", action="store_true",
+                   help="files and structure only, skip decoding (does not prove the content)")
     s.set_defaults(func=cmd_verify)
 
     s = sub.add_parser("info", help="describe one MCAP log: channels, counts, spec")
