@@ -127,6 +127,16 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0 if counts["failed"] == 0 else 1
 
 
+def cmd_keygen(args: argparse.Namespace) -> int:
+    from .signing import generate_key, public_key_entry
+    out = Path(args.out).expanduser()
+    entry = public_key_entry(generate_key(out), name=args.name)
+    print(json.dumps(entry, indent=1))
+    print(f"wrote the private key {out} (mode 0600; keep it out of any repository); add the entry "
+          f"above to smcbench/keys/maintainers.json in a pull request", file=sys.stderr)
+    return 0
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     from .plot import plot_all, plot_challenges
     if args.challenges:
@@ -179,6 +189,15 @@ def register(sub) -> None:
     s.add_argument("--out", metavar="FILE", help="leaderboard file (default leaderboard.md)")
     _add_executor_options(s, default_jobs=2)
     s.set_defaults(func=cmd_reproduce)
+
+    s = sub.add_parser("keygen", help="make a maintainer Ed25519 key pair for signing records",
+                       description="Write a new Ed25519 private key (PEM, mode 0600, never "
+                       "overwriting a file) and print the public key's entry for "
+                       "smcbench/keys/maintainers.json.")
+    s.add_argument("--out", required=True, metavar="PATH",
+                   help="private key file, e.g. ~/.config/smcbench/maintainer-ed25519.pem")
+    s.add_argument("--name", default="", help="whose key it is (stored in the entry)")
+    s.set_defaults(func=cmd_keygen)
 
     s = sub.add_parser("plot", help="write the paper's figures as PNG files")
     s.add_argument("--out", default="plots", metavar="DIR")

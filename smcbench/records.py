@@ -2,8 +2,11 @@
 
 A record carries everything needed to trust and repeat its numbers: the method (name,
 hyper-parameters, code hash), the dataset (name, version, content hash, seeds), the metrics,
-timings and memory, versions, the exact command.  Its ``digest`` is the SHA-256 of the rest, so
-a record edited by hand is detected.  Records are written atomically (temporary file, rename).
+timings and memory, versions, the exact command.  Its ``digest`` is the SHA-256 of the rest
+(but an optional ``signature``), so a record edited by hand is detected; the digest is unkeyed,
+so anyone can re-seal an edited record: only a maintainer's Ed25519 ``signature`` over the sealed
+record (:mod:`smcbench.signing`) says who made it.  Records are written atomically (temporary
+file, rename).
 """
 from __future__ import annotations
 
@@ -22,9 +25,19 @@ class RecordError(ValueError):
     """A record that is malformed or whose digest does not match; names the file."""
 
 
-def _canonical(record: dict[str, Any]) -> bytes:
-    body = {k: v for k, v in record.items() if k != "digest"}
+#: fields outside the digest: the digest itself, and the signature made over the sealed record
+#: (so sealing and signing compose, and records sealed before signatures existed still verify)
+UNSEALED = ("digest", "signature")
+
+
+def canonical(record: dict[str, Any], without: tuple[str, ...] = UNSEALED) -> bytes:
+    """The record's canonical JSON bytes (sorted keys, compact, no NaN), less ``without``."""
+    body = {k: v for k, v in record.items() if k not in without}
     return json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+
+
+def _canonical(record: dict[str, Any]) -> bytes:
+    return canonical(record)
 
 
 def seal(record: dict[str, Any]) -> dict[str, Any]:
