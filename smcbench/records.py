@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import re
 from pathlib import Path
@@ -93,6 +94,96 @@ def read_record(path: Path) -> dict[str, Any]:
         raise RecordError(f"{path}: record holds non-finite numbers") from None
     if digest != rec["digest"]:
         raise RecordError(f"{path}: digest does not match the content (edited by hand?)")
+    return rec
+
+
+TRACKS = ("known-k", "unknown-k")
+STATUSES = ("ok", "error")
+
+
+def _kind(value: Any) -> str:
+    return {dict: "an object", list: "a list", str: "a string", bool: "a boolean",
+            int: "an integer", float: "a number", type(None): "null"}.get(type(value),
+                                                                          type(value).__name__)
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: Any) -> bool:
+    return (_is_int(value) or isinstance(value, float)) and math.isfinite(value)
+
+
+def validate(rec: dict[str, Any], path: Path | str) -> dict[str, Any]:
+    """Check the type of every field the leaderboard and ``reproduce`` read; return ``rec``.
+
+    Raises :class:`RecordError` naming the file and the first wrong field, e.g.
+    ``results/x.json: field 'metrics.ari' must be a finite number or null, not a string``.
+    """
+    def bad(field: str, want: str, value: Any) -> RecordError:
+        return RecordError(f"{path}: field {field!r} must be {want}, not {_kind(value)}")
+
+    def need(obj: dict, field: str, prefix: str = "") -> Any:
+        if field not in obj:
+            raise RecordError(f"{path}: record lacks field {prefix + field!r}")
+        return obj[field]
+
+    def string(obj: dict, field: str, prefix: str) -> None:
+        value = need(obj, field, prefix)
+        if not isinstance(value, str):
+            raise bad(prefix + field, "a string", value)
+
+    def mapping(value: Any, field: str) -> dict:
+        if not isinstance(value, dict):
+            raise bad(field, "an object", value)
+        return value
+
+    m = mapping(need(rec, "method"), "method")
+    for f in ("name", "label", "code", "code_sha256"):
+        string(m, f, "method.")
+    mapping(need(m, "params", "method."), "method.params")
+    if not isinstance(need(m, "reference", "method."), bool):
+        raise bad("method.reference", "true or false", m["reference"])
+
+    d = mapping(need(rec, "dataset"), "dataset")
+    for f in ("name", "version", "content_sha256"):
+        string(d, f, "dataset.")
+    private = need(d, "private_seed", "dataset.")
+    if private is not None and not _is_int(private):
+        raise bad("dataset.private_seed", "an integer or null", private)
+    if "overrides" in d and not isinstance(d["overrides"], dict):
+        raise bad("dataset.overrides", "an object", d["overrides"])
+
+    if need(rec, "track") not in TRACKS:
+        raise RecordError(f"{path}: field 'track' must be one of {', '.join(TRACKS)}")
+    seed = need(rec, "seed")
+    if not _is_int(seed):
+        raise bad("seed", "a non-negative integer", seed)
+    if seed < 0:
+        raise RecordError(f"{path}: field 'seed' must be a non-negative integer, not {seed}")
+    if need(rec, "status") not in STATUSES:
+        raise RecordError(f"{path}: field 'status' must be one of {', '.join(STATUSES)}")
+    if "n_contingencies" in rec and rec["n_contingencies"] is not None \
+            and not _is_int(rec["n_contingencies"]):
+        raise bad("n_contingencies", "an integer or null", rec["n_contingencies"])
+
+    for key, value in mapping(need(rec, "metrics"), "metrics").items():
+        if key == "predictor" and isinstance(value, str):
+            continue
+        if value is not None and not _is_number(value):
+            raise bad(f"metrics.{key}", "a finite number or null", value)
+    for key, value in mapping(need(rec, "timing"), "timing").items():
+        if value is not None and not _is_number(value):
+            raise bad(f"timing.{key}", "a finite number or null", value)
+    versions = mapping(need(rec, "versions"), "versions")
+    for key, value in versions.items():
+        if not isinstance(value, str):
+            raise bad(f"versions.{key}", "a string", value)
+    need(versions, "smcbench", "versions.")
+    string(rec, "date", "")
+    if rec.get("error") is not None and not isinstance(rec["error"], dict):
+        raise bad("error", "an object or null", rec["error"])
     return rec
 
 

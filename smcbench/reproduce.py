@@ -22,7 +22,7 @@ from . import executors as ex
 from .evaluate import REFERENCES, TRACKS
 from .leaderboard import write_leaderboard
 from .methods import MethodSpec
-from .records import RecordError, read_record, record_path, write_record
+from .records import RecordError, read_record, record_path, validate, write_record
 from .spec import DatasetSpec, resolve, standard_names
 
 BASELINES = ("spectral", "markov", "modularity")
@@ -61,11 +61,12 @@ def _quick_specs() -> list[DatasetSpec]:
 
 
 def _is_current(path: Path, code: str, content: str) -> bool:
-    """A record exists, is intact, succeeded, and was made by this code on this data."""
+    """A record exists, is intact and well-formed, succeeded, and was made by this code on this
+    data (a malformed record is recomputed, not a traceback)."""
     if not path.exists():
         return False
     try:
-        rec = read_record(path)
+        rec = validate(read_record(path), path)
     except RecordError:
         return False
     return (rec["status"] == "ok" and rec["method"]["code_sha256"] == code
