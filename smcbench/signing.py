@@ -153,8 +153,10 @@ def trusted_keys(path: Path | None = None) -> dict[str, Ed25519PublicKey]:
     return out
 
 
-def _key_map(keys: Mapping[str, Ed25519PublicKey] | Iterable[Ed25519PublicKey] | None
-             ) -> dict[str, Ed25519PublicKey]:
+def keyring(keys: Mapping[str, Ed25519PublicKey] | Iterable[Ed25519PublicKey] | None
+            ) -> dict[str, Ed25519PublicKey]:
+    """``keys`` as key id -> public key: a mapping as is, public keys by their id, None: the
+    trusted maintainer keys."""
     if keys is None:
         return trusted_keys()
     if isinstance(keys, Mapping):
@@ -211,7 +213,7 @@ def verify_record(record: dict[str, Any],
     if not isinstance(kid, str) or not _KEY_ID.fullmatch(kid):
         raise SigningError(f"{where}: malformed signature key id (16 hex digits expected)")
     raw = _b64(sig["ed25519"], 64, "signature 'ed25519'", where)
-    public = _key_map(keys).get(kid)
+    public = keyring(keys).get(kid)
     if public is None:
         raise SigningError(f"{where}: signed by key {kid}, which is not a trusted maintainer key "
                            f"(smcbench/keys/maintainers.json)")
@@ -225,4 +227,4 @@ def verify_record(record: dict[str, Any],
 
 
 __all__ = ["generate_key", "load_private_key", "key_id", "public_key_entry", "sign_record",
-           "verify_record", "trusted_keys", "SigningError", "KEYS_FILE"]
+           "verify_record", "trusted_keys", "keyring", "SigningError", "KEYS_FILE"]
