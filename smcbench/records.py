@@ -2,13 +2,17 @@
 
 A record carries everything needed to trust and repeat its numbers: the method (name,
 hyper-parameters, code hash), the dataset (name, version, content hash, seeds), the metrics,
-timings and memory, versions, the exact command.  Its ``digest`` is the SHA-256 of the rest, so
-a record edited by hand is detected.  Records are written atomically (temporary file, rename).
+timings and memory, versions, the exact command.  Its ``digest`` is the SHA-256 of the rest
+(but an optional ``signature``), so a record edited by hand is detected; the digest is unkeyed,
+so anyone can re-seal an edited record: only a maintainer's Ed25519 ``signature`` over the sealed
+record (:mod:`smcbench.signing`) says who made it.  Records are written atomically (temporary
+file, rename).
 """
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import re
 from pathlib import Path
@@ -22,9 +26,19 @@ class RecordError(ValueError):
     """A record that is malformed or whose digest does not match; names the file."""
 
 
-def _canonical(record: dict[str, Any]) -> bytes:
-    body = {k: v for k, v in record.items() if k != "digest"}
+#: fields outside the digest: the digest itself, and the signature made over the sealed record
+#: (so sealing and signing compose, and records sealed before signatures existed still verify)
+UNSEALED = ("digest", "signature")
+
+
+def canonical(record: dict[str, Any], without: tuple[str, ...] = UNSEALED) -> bytes:
+    """The record's canonical JSON bytes (sorted keys, compact, no NaN), less ``without``."""
+    body = {k: v for k, v in record.items() if k not in without}
     return json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+
+
+def _canonical(record: dict[str, Any]) -> bytes:
+    return canonical(record)
 
 
 def seal(record: dict[str, Any]) -> dict[str, Any]:
@@ -80,6 +94,96 @@ def read_record(path: Path) -> dict[str, Any]:
         raise RecordError(f"{path}: record holds non-finite numbers") from None
     if digest != rec["digest"]:
         raise RecordError(f"{path}: digest does not match the content (edited by hand?)")
+    return rec
+
+
+TRACKS = ("known-k", "unknown-k")
+STATUSES = ("ok", "error")
+
+
+def _kind(value: Any) -> str:
+    return {dict: "an object", list: "a list", str: "a string", bool: "a boolean",
+            int: "an integer", float: "a number", type(None): "null"}.get(type(value),
+                                                                          type(value).__name__)
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: Any) -> bool:
+    return (_is_int(value) or isinstance(value, float)) and math.isfinite(value)
+
+
+def validate(rec: dict[str, Any], path: Path | str) -> dict[str, Any]:
+    """Check the type of every field the leaderboard and ``reproduce`` read; return ``rec``.
+
+    Raises :class:`RecordError` naming the file and the first wrong field, e.g.
+    ``results/x.json: field 'metrics.ari' must be a finite number or null, not a string``.
+    """
+    def bad(field: str, want: str, value: Any) -> RecordError:
+        return RecordError(f"{path}: field {field!r} must be {want}, not {_kind(value)}")
+
+    def need(obj: dict, field: str, prefix: str = "") -> Any:
+        if field not in obj:
+            raise RecordError(f"{path}: record lacks field {prefix + field!r}")
+        return obj[field]
+
+    def string(obj: dict, field: str, prefix: str) -> None:
+        value = need(obj, field, prefix)
+        if not isinstance(value, str):
+            raise bad(prefix + field, "a string", value)
+
+    def mapping(value: Any, field: str) -> dict:
+        if not isinstance(value, dict):
+            raise bad(field, "an object", value)
+        return value
+
+    m = mapping(need(rec, "method"), "method")
+    for f in ("name", "label", "code", "code_sha256"):
+        string(m, f, "method.")
+    mapping(need(m, "params", "method."), "method.params")
+    if not isinstance(need(m, "reference", "method."), bool):
+        raise bad("method.reference", "true or false", m["reference"])
+
+    d = mapping(need(rec, "dataset"), "dataset")
+    for f in ("name", "version", "content_sha256"):
+        string(d, f, "dataset.")
+    private = need(d, "private_seed", "dataset.")
+    if private is not None and not _is_int(private):
+        raise bad("dataset.private_seed", "an integer or null", private)
+    if "overrides" in d and not isinstance(d["overrides"], dict):
+        raise bad("dataset.overrides", "an object", d["overrides"])
+
+    if need(rec, "track") not in TRACKS:
+        raise RecordError(f"{path}: field 'track' must be one of {', '.join(TRACKS)}")
+    seed = need(rec, "seed")
+    if not _is_int(seed):
+        raise bad("seed", "a non-negative integer", seed)
+    if seed < 0:
+        raise RecordError(f"{path}: field 'seed' must be a non-negative integer, not {seed}")
+    if need(rec, "status") not in STATUSES:
+        raise RecordError(f"{path}: field 'status' must be one of {', '.join(STATUSES)}")
+    if "n_contingencies" in rec and rec["n_contingencies"] is not None \
+            and not _is_int(rec["n_contingencies"]):
+        raise bad("n_contingencies", "an integer or null", rec["n_contingencies"])
+
+    for key, value in mapping(need(rec, "metrics"), "metrics").items():
+        if key == "predictor" and isinstance(value, str):
+            continue
+        if value is not None and not _is_number(value):
+            raise bad(f"metrics.{key}", "a finite number or null", value)
+    for key, value in mapping(need(rec, "timing"), "timing").items():
+        if value is not None and not _is_number(value):
+            raise bad(f"timing.{key}", "a finite number or null", value)
+    versions = mapping(need(rec, "versions"), "versions")
+    for key, value in versions.items():
+        if not isinstance(value, str):
+            raise bad(f"versions.{key}", "a string", value)
+    need(versions, "smcbench", "versions.")
+    string(rec, "date", "")
+    if rec.get("error") is not None and not isinstance(rec["error"], dict):
+        raise bad("error", "an object or null", rec["error"])
     return rec
 
 
