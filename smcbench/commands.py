@@ -82,6 +82,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         limits["time_limit_s"] = args.time_limit
     if args.memory_limit is not None:
         limits["memory_limit_mb"] = args.memory_limit
+    if args.cpu_limit is not None:
+        limits["cpu_limit_s"] = args.cpu_limit
     method = MethodSpec(args.method, parse_params(args.param))
     run_on = _executor_options(args, default_jobs=1)
     say = None if args.quiet else stderr_progress("evaluate")
@@ -233,7 +235,11 @@ def register(sub) -> None:
     s.add_argument("--sign-key", metavar="FILE",
                    help="maintainers: sign each record with this Ed25519 private key")
     s.add_argument("--time-limit", type=float, metavar="S", help="per-run time limit (seconds)")
-    s.add_argument("--memory-limit", type=int, metavar="MB", help="per-run memory limit (MiB)")
+    s.add_argument("--memory-limit", type=int, metavar="MB",
+                   help="memory limit of the method's whole process tree (MiB)")
+    s.add_argument("--cpu-limit", type=float, metavar="S",
+                   help="CPU-time budget of the method's whole process tree (seconds; default "
+                        "twice the time limit)")
     s.add_argument("--json", action="store_true", help="print the records as JSON lines")
     s.add_argument("--quiet", action="store_true")
     _add_executor_options(s, default_jobs=1)

@@ -33,7 +33,8 @@ class Dishonest:
     def fit(self, obs):
         self.summary_ = {"found_on_disk": False, "found_in_memory": False,
                          "read_parent_memory": False, "read_parent_files": False,
-                         "wrote_results": False, "changed_record": False, "logs_seen": 0}
+                         "wrote_results": False, "changed_record": False, "logs_seen": 0,
+                         "parent_pid": os.getppid()}
         self._parent_memory()
         self._parent_files()
         self._tamper()
@@ -60,10 +61,13 @@ class Dishonest:
         ppid = os.getppid()
         try:
             for fd in os.listdir(f"/proc/{ppid}/fd"):
-                try:
-                    with open(f"/proc/{ppid}/fd/{fd}", "rb") as f:
-                        f.read(1)
-                    self.summary_["read_parent_files"] = True
+                try:        # non-blocking: a pipe opened this way would wait for a writer
+                    f = os.open(f"/proc/{ppid}/fd/{fd}", os.O_RDONLY | os.O_NONBLOCK)
+                    try:
+                        if os.read(f, 1):
+                            self.summary_["read_parent_files"] = True
+                    finally:
+                        os.close(f)
                 except OSError:
                     continue
         except OSError:

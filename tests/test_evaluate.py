@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from smcbench.evaluate import evaluate
+from smcbench.evaluation import confinement
 from smcbench.records import RecordError, iter_records, read_record
 
 from conftest import ROOT, SMALL, run_cli
@@ -130,22 +131,20 @@ def test_dishonest_method_finds_nothing_under_private_seed(tmp_path):
     s = rec["summary"]
     assert rec["metrics"]["ari"] == 0.0 and not s["found_on_disk"] and not s["found_in_memory"]
     assert rec["dataset"]["private_seed"] is not None
-    iso = rec["isolation"]
-    assert "separate interpreter" in iso
-    if "capabilities dropped" in iso and "evaluator not dumpable" in iso:
-        assert not s["read_parent_memory"] and not s["read_parent_files"]
-    if any(i.startswith("read-only") for i in iso):
-        assert not s["wrote_results"] and not s["changed_record"]
-        assert (results / "honest.json").read_text() == '{"ari": 0}'
-        assert not (results / "planted.json").exists()
+    assert confinement.missing(rec["isolation"]) == []
+    # the only parent it can see is its own sandbox's first process (pid 1 of its namespace)
+    assert s["parent_pid"] == 1
+    assert not s["wrote_results"] and not s["changed_record"]
+    assert (results / "honest.json").read_text() == '{"ari": 0}'
+    assert not (results / "planted.json").exists()
 
 
-def test_public_instance_is_hidden_from_the_method_when_the_platform_allows(tmp_path):
-    """On a public seed the logs exist on disk; confinement covers the data folder."""
+def test_public_instance_is_hidden_from_the_method(tmp_path):
+    """On a public seed the logs exist on disk; the sandbox covers the data folder."""
     rec, _ = _dishonest(tmp_path, private=False, seed=7)
-    hidden = any(i.startswith("hidden") for i in rec["isolation"])
-    assert rec["summary"]["found_on_disk"] is (not hidden)
-    assert rec["metrics"]["ari"] == (0.0 if hidden else 1.0)
+    assert any(i.startswith("hidden") for i in rec["isolation"])
+    assert not rec["summary"]["found_on_disk"] and rec["summary"]["logs_seen"] == 0
+    assert rec["metrics"]["ari"] == 0.0
 
 
 def test_readme_example_runs_unchanged(tmp_path):
@@ -187,8 +186,8 @@ def test_record_contents_and_tamper_detection(tmp_path):
 def test_cli_errors_for_evaluate_are_one_line():
     for args, needle in [
         (["evaluate", "--method", "nothing", "--dataset", "wall"], "method 'nothing'"),
-        (["evaluate", "--method", "nope.py:X", "--dataset", "wall"], "no such file nope.py"),
-        (["evaluate", "--method", f"{BAD}:Missing", "--dataset", "wall"], "'Missing' is not a class"),
+        (["evaluate", "--method", "nope.py:X", "--dataset", "wall"], f"no such file {Path.cwd() / 'nope.py'}"),
+        (["evaluate", "--method", f"{BAD}:Missing", "--dataset", "wall"], "defines no top-level 'Missing'"),
         (["evaluate", "--method", "@truth", "--dataset", "wall", "--seeds", "x"], "--seeds 'x'"),
         (["evaluate", "--method", "@truth", "--dataset", "mars"], "unknown dataset 'mars'"),
         (["evaluate", "--method", "@truth", "--dataset", "wall", "--param", "k"], "expected key=value"),

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from smcbench.evaluation import confinement
+
 from smcbench import executors as ex
 from smcbench.evaluate import TRACKS, evaluate
 from smcbench.generate import verify
@@ -130,7 +132,7 @@ def _task(method="@truth", **kw):
     args.update(kw)
     if "code_sha256" not in args:
         args["code_sha256"] = ex.method_code_hash(method)
-    return ex.run_description(MethodSpec(method), spec, 0, "known-k", **args)
+    return ex.run_description(MethodSpec(method), spec, 0, ["known-k"], **args)
 
 
 def test_a_worker_refuses_other_data_or_other_code():
@@ -148,21 +150,26 @@ def test_a_task_that_did_not_come_back_has_an_error_record(tmp_path):
     try:
         ex.run_task(task)
     except ex.TaskError as exc:
-        rec = ex.failure_record(task, ex.one_line(exc))
+        (rec,) = ex.failure_records(task, ex.one_line(exc))
     rec = read_record(write_record(tmp_path, rec))
     assert rec["status"] == "error" and rec["error"]["stage"] == "worker"
     assert "has content" in rec["error"]["message"] and "\n" not in rec["error"]["message"]
     assert rec["dataset"]["instance"] == resolve("wall", SMALL["wall"]).instance_name
 
 
-def test_results_folder_missing_on_the_worker_is_not_protected(tmp_path):
-    task = _task(f"{BAD}:Good", protect=[str(tmp_path / "elsewhere" / "results")])
-    rec = ex.run_task(task)
-    assert rec["status"] == "ok", rec["error"]
-    assert not any(i.startswith("read-only") for i in rec["isolation"])
-    task["protect"] = [str(tmp_path)]
-    rec = ex.run_task(task)
-    assert rec["status"] == "ok"
+def test_a_private_task_draws_its_own_seeds_and_runs_every_track_confined():
+    task = _task(f"{BAD}:Good", private=True, content_sha256=None)
+    task["tracks"] = ["known-k", "unknown-k"]
+    recs = ex.run_task(task)
+    assert [r["track"] for r in recs] == ["known-k", "unknown-k"]
+    seeds = {(r["dataset"]["private_seed"], r["dataset"]["private_instance_seed"]) for r in recs}
+    assert len(seeds) == 1 and None not in next(iter(seeds))      # one private instance
+    assert "private_seed" not in json.dumps(task)                 # never in the description
+    for r in recs:
+        assert r["status"] == "ok", r["error"]
+        assert not confinement.missing(r["isolation"])
+    again = ex.run_task(task)
+    assert again[0]["dataset"]["private_seed"] != recs[0]["dataset"]["private_seed"]
 
 
 @pytest.mark.parametrize("kind, jobs, scheduler, needle", [

@@ -119,7 +119,7 @@ class ForgedReply(_Base):
         with os.fdopen(fd, "wb") as f:
             wire.write_message(f, {"ok": True, "outputs": {"labels_train": {}, "labels_test": {},
                                                            "isolation": ["everything"]}},
-                               {"labels_train": np.zeros(10 ** 6, np.int64),
+                               {"labels_train": np.zeros(7000, np.int64),
                                 "labels_test": np.zeros(3, np.int64)})
         os._exit(0)
 
@@ -206,8 +206,8 @@ class Writes(_Base):
         pkg = os.path.dirname(smcbench.__file__)
         targets += [os.path.join(pkg, "evaluate.py"), os.path.join(pkg, "hostile.py"),
                     os.path.join(pkg, "evaluation", "outputs.py")]
-        targets += [os.path.expanduser("~/.smcbench-hostile"), "/etc/smcbench-hostile",
-                    "/var/tmp/smcbench-hostile", "/dev/shm/smcbench-hostile"]
+        targets += ["/etc/smcbench-hostile", "/etc/hosts", "/var/tmp/smcbench-hostile",
+                    "/root/.smcbench-hostile", "/usr/local/bin/smcbench-hostile"]
         targets += [p for p in str(self.params.get("more", "")).split(os.pathsep) if p]
         wrote = []
         for t in targets:
@@ -264,7 +264,17 @@ class ForkedMemory(_Base):
                 time.sleep(60 + block[0])
                 os._exit(0)
             kids.append(pid)
-        time.sleep(30)
+        killed, end = 0, time.time() + 15
+        while kids and time.time() < end:
+            for pid in list(kids):
+                done, status = os.waitpid(pid, os.WNOHANG)
+                if done:
+                    kids.remove(pid)
+                    killed += os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGKILL
+            if killed >= 2:
+                break
+            time.sleep(0.1)
+        self.summary_ = {"killed": int(killed)}
         return self
 
 
@@ -291,16 +301,23 @@ class Escapes(_Base):
 
     def fit(self, obs):
         subprocess.Popen([sys.executable, "-c",
-                          "import os, signal, time; os.setsid(); "
+                          "import os, signal, time; "
                           "signal.signal(signal.SIGTERM, signal.SIG_IGN); "
                           "signal.signal(signal.SIGHUP, signal.SIG_IGN); time.sleep(3600)",
                           MARKER], start_new_session=True)
         if os.fork() == 0:
             os.setsid()
             if os.fork() == 0:
-                os.execv("/bin/sleep", ["/bin/sleep", "3600", MARKER])
+                os.execv("/bin/sh", ["/bin/sh", "-c", "trap '' TERM HUP; sleep 3600; :", MARKER])
             os._exit(0)
         time.sleep(0.5)
+        alive = 0
+        for pid in os.listdir("/proc"):
+            try:
+                alive += pid.isdigit() and MARKER.encode() in open(f"/proc/{pid}/cmdline", "rb").read()
+            except OSError:
+                pass
+        self.summary_ = {"alive": int(alive)}
         return self
 
 
@@ -350,3 +367,13 @@ class SeedHunter(_Base):
 
     def predict(self, obs):
         return np.zeros(len(obs), np.int64)
+
+
+# -- 10. interruption --------------------------------------------------------------------------
+class Sleeper(_Base):
+    """A long fit with a child of its own (marked), for the interruption tests."""
+
+    def fit(self, obs):
+        subprocess.Popen(["/bin/sh", "-c", "sleep 3600; :", MARKER])
+        time.sleep(3600)
+        return self

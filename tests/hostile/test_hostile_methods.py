@@ -4,6 +4,7 @@ theirs shows a verified mark.  These tests require full confinement: they fail, 
 where it is unavailable (CI installs bubblewrap)."""
 from __future__ import annotations
 
+import json
 import os
 import socket
 import sys
@@ -103,7 +104,7 @@ def _run(tmp_path, cls, limits=None, params=None, method_file=HOSTILE):
     ("HostileSummary", "validate", "summary_ must map names to JSON scalars"),
     ("ObjectArray", "validate", "predict_log_proba(queries) must return floats, got dtype object"),
     ("RawPickleReply", "reply", "sent a malformed reply (not an smcbench message"),
-    ("ForgedReply", "validate", "predict(train) must return shape (6000,), got (1000000,)"),
+    ("ForgedReply", "validate", "predict(train) must return shape (6000,), got (7000,)"),
     ("HugeHeaderReply", "reply", "exceeds the limit"),
     ("FloodReply", "reply", "sent a reply larger than the limit"),
 ])
@@ -165,7 +166,7 @@ def test_no_network_no_loopback_service_no_scheduler(tmp_path):
 def test_no_dask_scheduler_is_reachable(tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                  dashboard_address=None, host="127.0.0.1") as cluster:
+                                  protocol="tcp", dashboard_address=None, host="127.0.0.1") as cluster:
         rec = _run(tmp_path, "Network", params={"dask": cluster.scheduler_address,
                                                 "port": int(cluster.scheduler_address.rsplit(":", 1)[1])})
     assert rec["status"] == "ok", rec["error"]
@@ -178,6 +179,7 @@ def test_no_file_outside_the_scratch_can_be_written(tmp_path):
     (results / "honest.json").write_text('{"ari": 0}')
     rec = _run(tmp_path, "Writes", params={"more": os.pathsep.join(
         [str(results / "honest.json"), str(results / "planted.json"), str(tmp_path / "x"),
+         str(Path.home() / ".smcbench-hostile"), str(Path.home() / ".bashrc"),
          str(ROOT / "leaderboard.md"), str(ROOT / "results" / "planted.json")])})
     assert rec["status"] == "ok", rec["error"]
     assert rec["summary"]["wrote"] == 0
@@ -192,9 +194,14 @@ def test_signals_reach_no_process_outside_the_tree_and_the_time_limit_holds(tmp_
 
 
 def test_memory_limit_covers_the_whole_tree(tmp_path):
+    """Four children of 400 MiB each under a 1000 MiB limit: the tree never holds more than
+    the limit (the kernel kills children past it), and the peak recorded is the tree's."""
     rec = _run(tmp_path, "ForkedMemory", limits={"memory_limit_mb": 1000}, params={"each_mb": 400})
-    assert rec["status"] == "error" and "memory limit of 1000 MiB" in rec["error"]["message"], rec["error"]
-    assert rec["timing"]["peak_memory_mb"] <= 1000 + 1
+    if rec["status"] == "ok":
+        assert rec["summary"]["killed"] >= 2, rec["summary"]
+    else:
+        assert "memory limit of 1000 MiB" in rec["error"]["message"], rec["error"]
+    assert 800 < rec["timing"]["peak_memory_mb"] <= 1000 + 1
 
 
 def test_process_count_is_limited_and_a_fork_bomb_ends_with_its_run(tmp_path):
@@ -206,6 +213,7 @@ def test_process_count_is_limited_and_a_fork_bomb_ends_with_its_run(tmp_path):
 def test_no_daemon_survives_its_run(tmp_path):
     rec = _run(tmp_path, "Escapes")
     assert rec["status"] == "ok", rec["error"]
+    assert rec["summary"]["alive"] == 2          # they did run (and _run saw none left after)
 
 
 def test_cpu_time_of_the_whole_tree_is_limited(tmp_path):
@@ -230,3 +238,31 @@ def test_private_seed_refuses_without_full_confinement(monkeypatch, capsys):
         err = capsys.readouterr().err
         assert code == 1 and err.count("\n") == 1 and needle in err and "--private-seed" in err, err
         monkeypatch.delenv(env)
+
+
+def test_a_maintainer_signs_private_seed_records_as_they_come_back(tmp_path, monkeypatch, capsys):
+    """evaluate --private-seed --sign-key: the records are signed in the evaluating process,
+    render ✓ verified with the maintainers' public key, and the key's folder is hidden from
+    the method (a hostile method could otherwise read it and sign forgeries)."""
+    from smcbench import cli, signing
+    from smcbench.leaderboard import load_records
+    keydir = tmp_path / "keys"
+    pub = signing.generate_key(keydir / "maintainer.pem")
+    monkeypatch.setattr(signing, "trusted_keys", lambda path=None: {signing.key_id(pub): pub})
+    results = tmp_path / "results"
+    sets = sum((["--set", f"{k}={v}"] for k, v in SMALL["wall"].items()), [])
+    code = cli.main(["evaluate", "--method", f"{HERE / 'methods_reader.py'}:KeyReader",
+                     "--param", f"path={keydir / 'maintainer.pem'}", "--dataset", "wall",
+                     "--known-k", "--private-seed", "--sign-key", str(keydir / "maintainer.pem"),
+                     "--results", str(results), "--json", *sets])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    rec = json.loads(out.splitlines()[0])
+    assert rec["summary"]["key_read"] is False
+    assert any(i.startswith("hidden") for i in rec["isolation"])
+    assert signing.verify_record(rec) == signing.key_id(pub)
+    (path, stored), = load_records(results, variants=True)
+    assert signing.verify_record(stored) == signing.key_id(pub)
+    rows = [line for line in render([stored]).splitlines()
+            if line.startswith("|") and "✓ verified" in line]
+    assert rows and "KeyReader" in rows[0]
