@@ -40,8 +40,8 @@ from .records import SCHEMA, seal, write_record
 from .spec import DatasetSpec, resolve
 
 TRACKS = ("known-k", "unknown-k")
-#: defaults of the tree-wide limits not set by a dataset's spec
-MAX_PROCESSES = 64
+#: default process (and thread) count of a method's whole tree, where the spec sets none
+MAX_PROCESSES = 256
 
 
 def versions() -> dict[str, str]:
@@ -211,6 +211,7 @@ def evaluate(method: str | MethodSpec,
     ``sign_key`` signs each record here, as it comes back, with a maintainer's key.
     """
     from .executors import make_executor, method_code_hash
+    confinement.protect_self()
     say = progress or (lambda msg: None)
     mspec = method if isinstance(method, MethodSpec) else MethodSpec(method)
     # fail early, in this process, on a bad name; the workers must find the same code

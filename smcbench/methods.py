@@ -181,12 +181,16 @@ def _module_file(module: str, display: str) -> Path:
     return Path(spec.origin).resolve()
 
 
+#: largest method source file read (hashed, parsed) by the evaluator
+MAX_SOURCE_BYTES = 16 << 20
+
+
 def _defines(path: Path, cls_name: str) -> bool:
     """Whether a file binds ``cls_name`` at its top level (read with ``ast``, not run)."""
     import ast
     try:
         tree = ast.parse(path.read_bytes(), filename=str(path))
-    except (SyntaxError, ValueError):
+    except (SyntaxError, ValueError, RecursionError, MemoryError):
         return False
     for node in tree.body:
         if isinstance(node, ast.ClassDef) and node.name == cls_name:
@@ -214,9 +218,12 @@ def locate(name: str) -> MethodSource:
             raise MethodError(f"method {name!r}: no such file {path}")
     else:
         path = _module_file(where, name)
+    siblings = sorted(p for p in path.parent.glob("_*.py") if p != path)
+    for f in (path, *siblings):
+        if f.stat().st_size > MAX_SOURCE_BYTES:
+            raise MethodError(f"method {name!r}: {f} is larger than {MAX_SOURCE_BYTES >> 20} MiB")
     if not _defines(path, cls_name):
         raise MethodError(f"method {name!r}: {path.name} defines no top-level {cls_name!r}")
-    siblings = sorted(p for p in path.parent.glob("_*.py") if p != path)
     return MethodSource(name, target, path, (path, *siblings))
 
 

@@ -22,7 +22,7 @@ from . import executors as ex
 from .evaluate import REFERENCES, TRACKS
 from .leaderboard import write_leaderboard
 from .methods import MethodSpec
-from .evaluation.confinement import remove_stale_cgroups
+from .evaluation.confinement import protect_self, remove_stale_cgroups
 from .generate import remove_stale_temporaries
 from .records import RecordError, read_record, record_path, validate, write_record
 from .spec import DatasetSpec, resolve, standard_names
@@ -87,6 +87,7 @@ def reproduce(results: Path = Path("results"), leaderboard: Path = Path("leaderb
     of the cluster whose scheduler is at ``scheduler``), or an ``Executor`` given as is.
     """
     say = progress or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    protect_self()
     remove_stale_cgroups()
     pool = executor if isinstance(executor, Executor) else ex.make_executor(executor, jobs, scheduler)
     try:

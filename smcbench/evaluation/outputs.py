@@ -35,6 +35,14 @@ EXPECTED_OUTPUT_FORMAT = {
 }
 
 
+def printable(text: str, keep_newlines: bool = False) -> str:
+    """A method's text without control characters (terminal escapes, bidi overrides...), so
+    that printing an error record cannot rewrite the user's terminal."""
+    import unicodedata
+    return "".join(c if (c == "\n" and keep_newlines) or unicodedata.category(c)[0] != "C"
+                   else " " for c in text)
+
+
 class OutputError(ValueError):
     """A method output that breaks the declared format; the message names the rule."""
 
@@ -105,8 +113,8 @@ def parse_reply(data: bytes, expected: Expected) -> dict[str, Any]:
         error, tb = meta.get("error"), meta.get("traceback", "")
         if stage not in STAGES or not isinstance(error, str) or not isinstance(tb, str):
             raise wire.WireError("error reply with malformed fields")
-        return {"ok": False, "stage": stage, "error": " ".join(error.split())[:300],
-                "traceback": tb[-4000:]}
+        return {"ok": False, "stage": stage, "error": printable(" ".join(error.split()))[:300],
+                "traceback": printable(tb[-4000:], keep_newlines=True)}
     if ok is not True:
         raise wire.WireError("reply without a boolean 'ok'")
     described = meta.get("outputs")
@@ -122,7 +130,8 @@ def parse_reply(data: bytes, expected: Expected) -> dict[str, Any]:
         if not isinstance(desc, dict) or not isinstance(desc.get("type"), str):
             raise wire.WireError(f"output {name!r} is neither an array nor described")
         shape = desc.get("shape")
-        out[name] = Foreign(desc["type"][:60], str(desc.get("dtype"))[:40] if desc.get("dtype") else None,
+        out[name] = Foreign(printable(desc["type"][:60]),
+                            printable(str(desc.get("dtype"))[:40]) if desc.get("dtype") else None,
                             tuple(shape) if isinstance(shape, list) else None)
     for name in arrays:
         if name not in described:
@@ -133,7 +142,7 @@ def parse_reply(data: bytes, expected: Expected) -> dict[str, Any]:
                       and not isinstance(v, bool) and math.isfinite(v) and v >= 0} \
         if isinstance(timings, dict) else {}
     if meta.get("summary_error"):
-        raise OutputError(str(meta["summary_error"])[:200])
+        raise OutputError(printable(str(meta["summary_error"]))[:200])
     if meta.get("summary") is not None:
         out["summary"] = check_summary(meta["summary"])
     return out
@@ -195,7 +204,7 @@ def check_summary(summary: Any) -> dict[str, Any]:
             raise OutputError("summary_ must map names to JSON scalars (int, float, str, bool)")
         if isinstance(value, float) and not np.isfinite(value):
             raise OutputError(f"summary_[{key!r}] is not finite")
-        out[key[:60]] = value[:200] if isinstance(value, str) else value
+        out[printable(key[:60])] = printable(value[:200]) if isinstance(value, str) else value
     return out
 
 

@@ -46,7 +46,7 @@ class Limits:
     time_s: float
     memory_mb: int
     cpu_s: float | None = None
-    processes: int = 64
+    processes: int = 256
     threads: int = 1
 
 
@@ -82,8 +82,9 @@ class _Tail:
                 self.data = (self.data + block)[-self.size:]
 
     def text(self) -> str:
+        from .outputs import printable
         self.thread.join(timeout=5)
-        return self.data.decode("utf-8", "replace")
+        return printable(self.data.decode("utf-8", "replace"), keep_newlines=True)
 
 
 class _Bounded:

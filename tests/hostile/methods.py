@@ -377,3 +377,11 @@ class Sleeper(_Base):
         subprocess.Popen(["/bin/sh", "-c", "sleep 3600; :", MARKER])
         time.sleep(3600)
         return self
+
+
+class TerminalEscapes(_Base):
+    """An error message and output full of terminal control sequences."""
+
+    def fit(self, obs):
+        print("\x1b[2J\x1b]0;owned\x07 cleared your screen")
+        raise RuntimeError("\x1b[31mred\x1b[0m \u202etxt.exe\x08\x08\x08")

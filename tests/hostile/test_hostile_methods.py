@@ -266,3 +266,11 @@ def test_a_maintainer_signs_private_seed_records_as_they_come_back(tmp_path, mon
     rows = [line for line in render([stored]).splitlines()
             if line.startswith("|") and "✓ verified" in line]
     assert rows and "KeyReader" in rows[0]
+
+
+def test_a_methods_text_cannot_drive_the_users_terminal(tmp_path):
+    import unicodedata
+    rec = _run(tmp_path, "TerminalEscapes")
+    assert rec["status"] == "error" and "red" in rec["error"]["message"]
+    for text in (rec["error"]["message"], rec["error"]["log_tail"], rec["error"]["traceback"]):
+        assert not any(unicodedata.category(c)[0] == "C" and c != "\n" for c in text), text
