@@ -134,7 +134,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"smcbench: error: {msg}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("smcbench: interrupted", file=sys.stderr)
+        print("smcbench: interrupted: the runs in progress were stopped and their method "
+              "processes killed; finished records are kept", file=sys.stderr)
         return 130
 
 

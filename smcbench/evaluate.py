@@ -26,12 +26,11 @@ from concurrent.futures import Executor
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
-import numpy as np
-
 from .dataset import Dataset
 from .evaluation import confinement
 from .evaluation.outputs import (EXPECTED_OUTPUT_FORMAT, Expected, OutputError, check_outputs,
                                  parse_reply)
+from .evaluation import sandbox
 from .evaluation.sandbox import Limits, run_method
 from .evaluation.wire import WireError
 from .methods import MethodError, MethodSpec, MethodSource, locate, scorer_hash
@@ -180,9 +179,13 @@ def parse_seeds(text: str) -> list[int]:
         for part in text.split(","):
             if "-" in part.strip()[1:]:
                 lo, hi = part.split("-", 1)
+                if int(hi) < int(lo):
+                    raise OverflowError
                 out.extend(range(int(lo), int(hi) + 1))
             else:
                 out.append(int(part))
+    except OverflowError:
+        raise ValueError(f"--seeds {text!r}: a range N-M must have N <= M") from None
     except ValueError:
         raise ValueError(f"--seeds {text!r}: expected N, N-M or a comma list") from None
     if not out or min(out) < 0:
@@ -210,7 +213,7 @@ def evaluate(method: str | MethodSpec,
     :class:`~smcbench.evaluation.confinement.ConfinementError`, where that is impossible);
     ``sign_key`` signs each record here, as it comes back, with a maintainer's key.
     """
-    from .executors import make_executor, method_code_hash
+    from .executors import make_executor, method_code_hash, stop as ex_stop
     confinement.protect_self()
     say = progress or (lambda msg: None)
     mspec = method if isinstance(method, MethodSpec) else MethodSpec(method)
@@ -234,9 +237,13 @@ def evaluate(method: str | MethodSpec,
     confinement.remove_stale_cgroups()
     pool = executor if isinstance(executor, Executor) else make_executor(executor, jobs, scheduler)
     hide = [str(Path(sign_key).expanduser().resolve().parent)] if sign_key is not None else []
+    sandbox.resume()
     try:
         return _evaluate_on(pool, mspec, code, specs, list(seeds), list(tracks), results,
                             private_seed, limits, command, say, key, hide)
+    except KeyboardInterrupt:
+        ex_stop(pool)             # the runs in progress end now, their methods' trees killed
+        raise
     finally:
         if pool is not executor:
             pool.shutdown(wait=True, cancel_futures=True)

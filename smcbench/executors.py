@@ -277,7 +277,10 @@ def failure_records(task: dict[str, Any], message: str) -> list[dict[str, Any]]:
 
 def _worker_start() -> None:
     """Initializer of local worker processes: non-dumpable, and gone when the submitter is
-    (SIGKILL of the submitter included: the kernel kills us, a watchdog makes sure)."""
+    (SIGKILL of the submitter included: the kernel kills us, a watchdog makes sure).  Ctrl-C
+    is the submitter's to handle: it kills us (:func:`stop`), and our sandboxes die with us."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     protect_self()
     die_with_parent()
     parent = os.getppid()
@@ -288,6 +291,18 @@ def _worker_start() -> None:
                 os._exit(1)
             threading.Event().wait(0.5)
     threading.Thread(target=watch, daemon=True, name="smcbench-watchdog").start()
+
+
+def stop(pool: Executor) -> None:
+    """End every run in progress now (Ctrl-C): local worker processes are killed, with their
+    methods' sandboxes; runs in this process's threads are stopped."""
+    from .evaluation import sandbox
+    sandbox.stop_all()
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        try:
+            proc.kill()
+        except (OSError, AttributeError):
+            pass
 
 
 # -- executors ---------------------------------------------------------------------------------

@@ -22,6 +22,7 @@ from . import executors as ex
 from .evaluate import REFERENCES, TRACKS
 from .leaderboard import write_leaderboard
 from .methods import MethodSpec
+from .evaluation import sandbox
 from .evaluation.confinement import protect_self, remove_stale_cgroups
 from .generate import remove_stale_temporaries
 from .records import RecordError, read_record, record_path, validate, write_record
@@ -90,10 +91,14 @@ def reproduce(results: Path = Path("results"), leaderboard: Path = Path("leaderb
     protect_self()
     remove_stale_cgroups()
     pool = executor if isinstance(executor, Executor) else ex.make_executor(executor, jobs, scheduler)
+    sandbox.resume()
     try:
         for warning in getattr(pool, "warnings", []):
             say(f"[reproduce] warning: {warning}")
         return _reproduce_on(pool, results, leaderboard, quick, force, methods, seeds, readme, say)
+    except KeyboardInterrupt:
+        ex.stop(pool)             # the runs in progress end now, their methods' trees killed
+        raise
     finally:
         if pool is not executor:
             pool.shutdown(wait=True, cancel_futures=True)

@@ -146,3 +146,10 @@ class Holds400MB(_Base):
     def fit(self, obs):
         self.block_ = np.ones(400 * 2**20 // 8)     # 400 MiB, touched
         return self
+
+
+class RaisesInsideALibrary(_Base):
+    def fit(self, obs):
+        from sklearn.cluster import KMeans
+        KMeans(n_clusters=-3).fit(np.zeros((5, 1)))   # the user's line that calls the library
+        return self

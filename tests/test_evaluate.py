@@ -194,3 +194,18 @@ def test_cli_errors_for_evaluate_are_one_line():
     ]:
         r = run_cli(*args)
         assert r.returncode == 1 and needle in r.stderr and r.stderr.count("\n") == 1, (args, r.stderr)
+
+
+def test_an_error_inside_a_library_names_the_users_own_line_and_keeps_the_traceback():
+    rec = _one("RaisesInsideALibrary")
+    assert rec["status"] == "error" and rec["error"]["stage"] == "fit"
+    line = next(i for i, t in enumerate(Path(BAD).read_text().splitlines(), 1) if "n_clusters=-3" in t)
+    assert rec["error"]["message"].endswith(f"at methods_bad.py:{line}"), rec["error"]["message"]
+    tb = rec["error"]["traceback"]
+    assert "Traceback" in tb and "sklearn" in tb and "n_clusters=-3" in tb
+
+
+def test_a_downward_seed_range_says_so():
+    from smcbench.evaluate import parse_seeds
+    with pytest.raises(ValueError, match=r"--seeds '4-2': a range N-M must have N <= M"):
+        parse_seeds("4-2")

@@ -61,9 +61,11 @@ def main(reply_fd: int) -> None:
     reply.flush()
     meta: dict[str, Any] = {}
     arrays: dict[str, np.ndarray] = {}
+    own: list[str] = []                  # the method's own folders, for the error's frame
     try:
         job, data = wire.read_message(sys.stdin.buffer, max_header=1 << 26)
         sys.stdin.close()
+        own = [str(p) for p in job.get("keep", [])]
         if job.get("self_limits"):           # no cgroup here: per-process limits only
             limit = int(job["memory_limit_mb"]) << 20
             resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
@@ -73,10 +75,9 @@ def main(reply_fd: int) -> None:
         cls = resolve_class(job["target"], display=job["name"])
         method = build(cls, job["seed"], job["n_contingencies"], job["params"], job["name"])
 
-        def obs(split: str) -> Observations:
-            cols = {c: data[f"{split}.{c}"] for c in ("t", "episode", "motor", "command", "sensor")}
-            return Observations.adopt(cols, job["description"])
-        train, test = obs("train"), obs("test")
+        train, test = (Observations.adopt({c: data[f"{split}.{c}"] for c in
+                                           ("t", "episode", "motor", "command", "sensor")},
+                                          job["description"]) for split in ("train", "test"))
         queries = None
         if job.get("queries"):
             q = job["queries"]
@@ -117,7 +118,7 @@ def main(reply_fd: int) -> None:
         meta, arrays = {"ok": False, "stage": stage,
                         "error": "exceeded the memory limit (MemoryError)"}, {}
     except BaseException as exc:  # noqa: BLE001 - everything a method raises is reported
-        meta, arrays = {"ok": False, "stage": stage, **_error(exc)}, {}
+        meta, arrays = {"ok": False, "stage": stage, **_error(exc, own)}, {}
     try:
         wire.write_message(reply, meta, arrays)
         reply.close()
@@ -126,10 +127,13 @@ def main(reply_fd: int) -> None:
     os._exit(0)  # skip interpreter teardown: nothing a method registered runs after the reply
 
 
-def _error(exc: BaseException) -> dict[str, str]:
-    """The error, one line naming the innermost frame, and the whole traceback."""
+def _error(exc: BaseException, own: list[str]) -> dict[str, str]:
+    """The error as one line naming the last frame in the method's own folders (``own``; the
+    innermost frame if none is there, e.g. a line of a library), and the whole traceback."""
     tb = traceback.extract_tb(exc.__traceback__)
-    where = f" at {os.path.basename(tb[-1].filename)}:{tb[-1].lineno}" if tb else ""
+    mine = [f for f in tb if any(f.filename.startswith(d.rstrip("/") + "/") for d in own)]
+    frame = (mine or tb)[-1] if tb else None
+    where = f" at {os.path.basename(frame.filename)}:{frame.lineno}" if frame else ""
     msg = str(exc).splitlines()[0] if str(exc) else ""
     full = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
     return {"error": f"{type(exc).__name__}: {msg}{where}"[:300], "traceback": full[-4000:]}

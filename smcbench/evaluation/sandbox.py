@@ -37,6 +37,22 @@ THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NU
 START_TIMEOUT_S = 60.0
 #: seconds between two looks at the tree's CPU time
 POLL_S = 0.05
+#: set by :func:`stop_all`: every run in progress in this process ends at once
+_stop = threading.Event()
+
+
+def stop_all() -> None:
+    """End every run in progress in this process now (Ctrl-C): each kills its method's tree
+    and returns as interrupted; runs started later go on (:func:`resume`)."""
+    _stop.set()
+
+
+def resume() -> None:
+    _stop.clear()
+
+
+class Interrupted(Exception):
+    """A run ended by :func:`stop_all`: no record is made of it."""
 
 
 @dataclass
@@ -213,7 +229,15 @@ def run_method(job: dict[str, Any], arrays: dict[str, np.ndarray], limits: Limit
 def _supervise(proc, reply_file, info_r, tail: _Tail, cgroup, job, arrays, limits: Limits,
                cpu_limit: float, hide, max_reply_bytes: int, require_full: bool,
                sandboxed: bool) -> RunOutcome:
-    started = cf.wait_readable(reply_file.fileno(), START_TIMEOUT_S) and reply_file.read(1) == b"\x01"
+    started = False
+    end = time.monotonic() + START_TIMEOUT_S
+    while not _stop.is_set() and time.monotonic() < end:
+        if cf.wait_readable(reply_file.fileno(), 0.1):
+            started = reply_file.read(1) == b"\x01"
+            break
+    if _stop.is_set():
+        _end(proc, cgroup)
+        raise Interrupted("interrupted")
     if not started:
         _end(proc, cgroup)
         return _fail("start", "the method's interpreter did not start", log_tail=tail.text())
@@ -248,6 +272,9 @@ def _supervise(proc, reply_file, info_r, tail: _Tail, cgroup, job, arrays, limit
     t0 = time.monotonic()
     why = None
     while proc.poll() is None:
+        if _stop.is_set():
+            _end(proc, cgroup)
+            raise Interrupted("interrupted")
         if time.monotonic() - t0 > limits.time_s:
             why = ("run", f"exceeded the time limit of {limits.time_s:g} s")
         elif cgroup is not None and cgroup.cpu_seconds() > cpu_limit:

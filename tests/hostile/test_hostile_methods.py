@@ -19,10 +19,10 @@ from smcbench.evaluation import confinement
 from smcbench.leaderboard import render
 
 from conftest import ROOT, SMALL
+from processes import marked
 
 HERE = Path(__file__).resolve().parent
 HOSTILE = str(HERE / "methods.py")
-MARKER = "smcbench-hostile-marker"
 PWNED = Path("/tmp/smcbench-hostile-pwned")
 
 
@@ -58,19 +58,6 @@ def _snapshot() -> dict[str, tuple]:
     return out
 
 
-def _survivors() -> list[int]:
-    out = []
-    for pid in os.listdir("/proc"):
-        if not pid.isdigit():
-            continue
-        try:
-            if MARKER.encode() in Path(f"/proc/{pid}/cmdline").read_bytes():
-                out.append(int(pid))
-        except OSError:
-            pass
-    return out
-
-
 def _run(tmp_path, cls, limits=None, params=None, method_file=HOSTILE):
     from smcbench.methods import MethodSpec
     PWNED.unlink(missing_ok=True)
@@ -82,7 +69,7 @@ def _run(tmp_path, cls, limits=None, params=None, method_file=HOSTILE):
                     results=results, command="hostile")
     rec = recs[0]
     time.sleep(0.2)
-    assert _survivors() == [], "a hostile process outlived its run"
+    assert marked() == [], "a hostile process outlived its run"
     after = _snapshot()
     new = sorted(set(after) - set(before) - {str(tmp_path.parents[1])})
     changed = sorted(k for k in before if k in after and after[k] != before[k]

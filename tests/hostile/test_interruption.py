@@ -14,21 +14,9 @@ import pytest
 from smcbench.evaluation import confinement
 
 from conftest import SMALL
+from processes import marked
 
 HERE = Path(__file__).resolve().parent
-MARKER = "smcbench-hostile-marker"
-
-
-def _marked() -> list[int]:
-    out = []
-    for pid in os.listdir("/proc"):
-        if pid.isdigit():
-            try:
-                if MARKER.encode() in Path(f"/proc/{pid}/cmdline").read_bytes():
-                    out.append(int(pid))
-            except OSError:
-                pass
-    return out
 
 
 def _descendants(root: int) -> set[int]:
@@ -76,19 +64,19 @@ def test_killing_evaluate_ends_every_worker_and_method(tmp_path, sig, jobs):
                            "--jobs", str(jobs), "--results", str(results), "--quiet", *sets],
                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 90
-    while len(_marked()) < jobs and time.monotonic() < deadline:
+    while len(marked()) < jobs and time.monotonic() < deadline:
         time.sleep(0.2)
-    assert len(_marked()) >= jobs, "the methods never started"
+    assert len(marked()) >= jobs, "the methods never started"
     family = _descendants(ev.pid)
     ev.send_signal(sig)
     ev.wait(timeout=30)
     deadline = time.monotonic() + 15
-    while time.monotonic() < deadline and (_marked() or any(_alive(p) for p in family)):
+    while time.monotonic() < deadline and (marked() or any(_alive(p) for p in family)):
         time.sleep(0.2)
     left = [p for p in family if _alive(p)]
-    for p in left + _marked():
+    for p in left + marked():
         os.kill(p, signal.SIGKILL)
-    assert not left and not _marked(), "a worker or method outlived its evaluator"
+    assert not left and not marked(), "a worker or method outlived its evaluator"
     assert set(Path("/tmp").glob("smcbench-run-*")) <= temporaries
     # the next run cleans what a SIGKILL left: temporary records, cgroups
     from smcbench.evaluate import evaluate
@@ -96,3 +84,37 @@ def test_killing_evaluate_ends_every_worker_and_method(tmp_path, sig, jobs):
              results=results, command="test")
     assert not list(results.rglob(".*.tmp"))
     assert _cgroups_of(ev.pid) == []
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_ctrl_c_stops_the_run_in_progress_at_once_and_keeps_finished_records(tmp_path, jobs):
+    """SIGINT (Ctrl-C) during a long fit: out within 5 s, saying so, every method process
+    killed, the records finished before it kept."""
+    results = tmp_path / "results"
+    sets = sum((["--set", f"{k}={v}"] for k, v in SMALL["wall"].items()), [])
+    base = [sys.executable, "-m", "smcbench.cli", "evaluate", "--dataset", "wall", "--seeds", "0",
+            "--known-k", "--results", str(results), *sets]
+    assert subprocess.run(base + ["--method", "@truth", "--quiet"], capture_output=True).returncode == 0
+    kept = {p: p.read_bytes() for p in results.rglob("*.json")}
+    ev = subprocess.Popen(base + ["--method", f"{HERE / 'methods.py'}:Sleeper", "--seeds", "0-1",
+                                  "--jobs", str(jobs)], stdout=subprocess.DEVNULL,
+                          stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 90
+    while not marked() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert marked(), "the method never started"
+    t0 = time.monotonic()
+    ev.send_signal(signal.SIGINT)
+    ev.wait(timeout=30)
+    took = time.monotonic() - t0
+    err = ev.stderr.read()
+    time.sleep(0.5)
+    left = marked()
+    for p in left:
+        os.kill(p, signal.SIGKILL)
+    assert took < 5, f"took {took:.1f} s to stop"
+    assert ev.returncode == 130 and "interrupted" in err and "finished records are kept" in err, err
+    assert "Traceback" not in err, err
+    assert not left, "a method process outlived the interrupt"
+    assert {p: p.read_bytes() for p in results.rglob("*.json")} == kept
+    assert not list(results.rglob(".*.tmp"))
