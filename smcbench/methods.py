@@ -229,7 +229,7 @@ def locate(name: str) -> MethodSource:
 
 #: smcbench modules that do not shape a score: the front ends and renderers
 PRESENTATION_MODULES = ("cli.py", "commands.py", "summary.py", "plot.py", "leaderboard.py",
-                        "export.py", "signing.py", "reproduce.py")
+                        "export.py", "signing.py", "reproduce.py", "statistics.py", "site.py")
 
 
 def _package_dir() -> Path:
