@@ -67,7 +67,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 def cmd_export(args: argparse.Namespace) -> int:
     from .export import export_foxglove
     n = export_foxglove(Path(args.input), Path(args.output), max_steps=args.max_steps)
-    print(f"wrote {n} per-step messages to {args.output}")
+    print(f"wrote {n} per-step messages (one per step on each of /obs and /truth) to {args.output}")
     return 0
 
 
@@ -77,7 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"smcbench {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    s = sub.add_parser("datasets", help="list the standard datasets")
+    s = sub.add_parser("datasets", help="list the standard datasets (world, version, sizes, k)",
+                       description="List the standard datasets: world, version, train and test "
+                       "sizes, the number of contingencies of the known-k track, description.")
     s.set_defaults(func=cmd_datasets)
 
     s = sub.add_parser("generate", help="generate a dataset instance (MCAP logs + manifest)")
@@ -98,12 +100,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_verify)
 
     s = sub.add_parser("info", help="describe one MCAP log: channels, counts, spec")
-    s.add_argument("file")
-    s.add_argument("--json", action="store_true")
+    s.add_argument("file", help="an MCAP log (train.mcap or test.mcap of an instance)")
+    s.add_argument("--json", action="store_true", help="print the description as JSON")
     s.set_defaults(func=cmd_info)
 
     s = sub.add_parser("export", help="export a log as per-step JSON messages for Foxglove")
-    s.add_argument("--foxglove", nargs=2, metavar=("IN.mcap", "OUT.mcap"), required=True)
+    s.add_argument("--foxglove", nargs=2, metavar=("IN.mcap", "OUT.mcap"), required=True,
+                   help="read the log IN.mcap, write per-step JSON messages to OUT.mcap")
     s.add_argument("--max-steps", type=int, default=None, help="export only the first N steps")
     s.set_defaults(func=lambda a: cmd_export(argparse.Namespace(
         input=a.foxglove[0], output=a.foxglove[1], max_steps=a.max_steps)))

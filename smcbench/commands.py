@@ -101,6 +101,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             if r["status"] != "ok":
                 print(f"error: {r['dataset']['name']} seed {r['seed']} {r['track']}: "
                       f"{r['error']['message']}", file=sys.stderr)
+                if args.debug and r["error"].get("traceback"):
+                    print(r["error"]["traceback"].rstrip(), file=sys.stderr)
     return 0 if all(r["status"] == "ok" for r in records) else 1
 
 
@@ -175,8 +177,10 @@ def _add_executor_options(s, default_jobs: int) -> None:
 
 def register(sub) -> None:
     s = sub.add_parser("leaderboard", help="render leaderboard.md from result records")
-    s.add_argument("--results", default="results", metavar="DIR")
-    s.add_argument("--out", default="leaderboard.md", metavar="FILE")
+    s.add_argument("--results", default="results", metavar="DIR",
+                   help="folder of result records (default results/)")
+    s.add_argument("--out", default="leaderboard.md", metavar="FILE",
+                   help="markdown file to write (default leaderboard.md)")
     s.add_argument("--readme", metavar="FILE", help="also refresh the headline table in this README")
     s.add_argument("--variants", action="store_true",
                    help="accept records of datasets with overrides (as written by reproduce --quick)")
@@ -202,10 +206,10 @@ def register(sub) -> None:
     s.set_defaults(func=cmd_keygen)
 
     s = sub.add_parser("plot", help="write the paper's figures as PNG files")
-    s.add_argument("--out", default="plots", metavar="DIR")
+    s.add_argument("--out", default="plots", metavar="DIR", help="folder for the PNG files (default plots/)")
     s.add_argument("--results", default="results", metavar="DIR",
                    help="records for the difficulty sweep")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=int, default=0, help="instance seed of the figures (default 0)")
     s.add_argument("--challenges", action="store_true",
                    help="write the challenge datasets' figures (challenge-*.png: why the "
                         "baselines fail) instead")
@@ -241,6 +245,8 @@ def register(sub) -> None:
                    help="CPU-time budget of the method's whole process tree (seconds; default "
                         "twice the time limit)")
     s.add_argument("--json", action="store_true", help="print the records as JSON lines")
-    s.add_argument("--quiet", action="store_true")
+    s.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    s.add_argument("--debug", action="store_true",
+                   help="print the whole traceback of each failed run (also kept in its record)")
     _add_executor_options(s, default_jobs=1)
     s.set_defaults(func=cmd_evaluate)

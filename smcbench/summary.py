@@ -42,7 +42,8 @@ def instance_summary(folder: Path) -> str:
     for split, info in sorted(m["splits"].items()):
         size = m["files"][f"{split}.mcap"]["bytes"]
         extra = f", {info['queries']} queries" if "queries" in info else ""
-        parts.append(f"  {split}: {info['steps']} steps in {info['episodes']} episodes{extra}, "
+        episodes = f"{info['episodes']} episode" + ("" if info["episodes"] == 1 else "s")
+        parts.append(f"  {split}: {info['steps']} steps in {episodes}{extra}, "
                      f"{size / 1e6:.1f} MB")
     return "\n".join(parts)
 

@@ -209,3 +209,21 @@ def test_a_downward_seed_range_says_so():
     from smcbench.evaluate import parse_seeds
     with pytest.raises(ValueError, match=r"--seeds '4-2': a range N-M must have N <= M"):
         parse_seeds("4-2")
+
+
+def test_debug_prints_the_whole_traceback_of_a_failed_run(capsys):
+    from smcbench.cli import main
+    sets = sum((["--set", f"{k}={v}"] for k, v in SMALL["wall"].items()), [])
+    code = main(["evaluate", "--method", f"{BAD}:RaisesInsideALibrary", "--dataset", "wall",
+                 "--known-k", "--quiet", "--debug", *sets])
+    err = capsys.readouterr().err
+    assert code == 1 and "Traceback (most recent call last)" in err and "n_clusters=-3" in err
+
+
+def test_every_option_of_every_command_has_help_text():
+    from smcbench.cli import build_parser
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    missing = [f"{name} {opt.option_strings or opt.dest}" for name, p in sub.choices.items()
+               for opt in p._actions if opt.help is None and opt.dest != "help"]
+    assert not missing, missing
