@@ -23,6 +23,7 @@ import json
 import shlex
 import sys
 from concurrent.futures import Executor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
@@ -104,27 +105,44 @@ def hidden_folders(ds: Dataset, extra: Sequence[str] = ()) -> list[str]:
     return [str(Path(p).resolve()) for p in out]
 
 
+@dataclass
+class Ran:
+    """A method's run, not yet scored: what came back from its sandbox (no truth read yet)."""
+
+    method: MethodSpec
+    block: dict[str, Any]
+    expected: Expected | None
+    outcome: Any = None
+    outputs: dict[str, Any] | None = None
+
+
 def run_one(method: MethodSpec, ds: Dataset, track: str, seed: int, command: str = "",
             limits: dict | None = None, cache: dict | None = None, *,
             require_full: bool = False, hide: Sequence[str] = ()) -> dict[str, Any]:
     """Evaluate one (method, instance, track, seed); return the sealed record (never raises
-    for method faults: they become error records).
+    for method faults: they become error records): :func:`run_method_on` then :func:`conclude`.
+    """
+    cache = {} if cache is None else cache
+    ran = run_method_on(method, ds, track, seed, limits, cache, require_full=require_full,
+                        hide=hide)
+    return conclude(ran, ds, track, seed, command, limits, cache)
+
+
+def run_method_on(method: MethodSpec, ds: Dataset, track: str, seed: int,
+                  limits: dict | None, cache: dict, *, require_full: bool = False,
+                  hide: Sequence[str] = ()) -> Ran:
+    """Run the method on the instance's observations; read no truth.
 
     The method's files are hashed, never imported here; its process runs confined
     (:mod:`smcbench.evaluation.sandbox`); its reply is bytes in the declared format, bounded
     before it is read.  ``require_full`` refuses to run unless full confinement is observed.
     """
-    cache = {} if cache is None else cache
-    ev = dict(ds.spec.evaluation, **(limits or {}))
-    k = ds.world.n_contingencies if track == "known-k" else None
     if method.name in REFERENCES:
         block = {"name": method.name, "label": method.name, "params": {}, "reference": True,
                  "code_sha256": scorer_hash(), "code": "smcbench/evaluate.py"}
-        rec = _base_record(block, ds, track, seed, command)
-        outputs = reference_outputs(method.name, ds, seed)
-        rec.update(status="ok", error=None, metrics=_score(ds, outputs, ev["alpha"], cache),
-                   timing={"fit_s": 0.0, "predict_s": 0.0, "peak_memory_mb": None})
-        return seal(rec)
+        return Ran(method, block, None)
+    ev = dict(ds.spec.evaluation, **(limits or {}))
+    k = ds.world.n_contingencies if track == "known-k" else None
     source = locate(method.name)
     block = {"name": method.name, "label": method.label, "params": method.params,
              "reference": False, "code_sha256": source.code_sha256, "code": source.location}
@@ -137,8 +155,20 @@ def run_one(method: MethodSpec, ds: Dataset, track: str, seed: int, command: str
                         threads=int(ev["threads"]))
     outcome = run_method(job, arrays, run_limits, hide=hidden_folders(ds, hide),
                          max_reply_bytes=expected.max_reply_bytes(), require_full=require_full)
-    del arrays
-    rec = _base_record(block, ds, track, seed, command)      # after the run: it names the content
+    return Ran(method, block, expected, outcome)
+
+
+def conclude(ran: Ran, ds: Dataset, track: str, seed: int, command: str, limits: dict | None,
+             cache: dict) -> dict[str, Any]:
+    """Check the reply and score it against the truth (read now, once the method is done)."""
+    ev = dict(ds.spec.evaluation, **(limits or {}))
+    rec = _base_record(ran.block, ds, track, seed, command)
+    if ran.expected is None:                                 # a reference row
+        outputs = reference_outputs(ran.method.name, ds, seed)
+        rec.update(status="ok", error=None, metrics=_score(ds, outputs, ev["alpha"], cache),
+                   timing={"fit_s": 0.0, "predict_s": 0.0, "peak_memory_mb": None})
+        return seal(rec)
+    outcome, expected = ran.outcome, ran.expected
     timing = {"wall_s": outcome.wall_s, "cpu_s": outcome.cpu_s,
               "peak_memory_mb": outcome.peak_memory_mb}
     rec["isolation"] = outcome.isolation
@@ -157,7 +187,7 @@ def run_one(method: MethodSpec, ds: Dataset, track: str, seed: int, command: str
             stage, error = "reply", f"sent a malformed reply ({exc})"
     if checked is None:
         rec.update(status="error", metrics={}, timing=timing,
-                   error={"stage": stage, "message": f"method {method.name!r}: {error}",
+                   error={"stage": stage, "message": f"method {ran.method.name!r}: {error}",
                           "log_tail": outcome.log_tail[-1000:], "traceback": tb})
         return seal(rec)
     rec.update(status="ok", error=None, timing=timing, summary=checked.get("summary", {}),
@@ -170,6 +200,19 @@ def _score(ds: Dataset, outputs: dict, alpha: float, cache: dict) -> dict:
     from threadpoolctl import threadpool_limits
     with threadpool_limits(1):
         return score(ds, outputs, alpha, cache)
+
+
+def run_line(rec: dict[str, Any]) -> str:
+    """One line saying what a record is and how it ended: its headline score, or its failure."""
+    head = f"{rec['dataset']['name']} seed {rec['seed']} {rec['track']} {rec['method']['label']}"
+    if rec["status"] != "ok":
+        return f"{head}: failed at {rec['error']['stage']} (see the error below)"
+    m, t = rec["metrics"], rec.get("timing") or {}
+    score = (f"ARI {m['ari']:.3f}" if m.get("ari") is not None else
+             f"VF {m['visual_field_accuracy']:.3f}" if m.get("visual_field_accuracy") is not None
+             else "no headline score")
+    took = t.get("wall_s") if t.get("wall_s") is not None else t.get("fit_s")
+    return f"{head}: {score}, {m['bits_gained']:+.2f} bits" + (f", {took:.1f} s" if took else "")
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -276,6 +319,8 @@ def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], s
                                 private=private_seed, hide=hide)
              for i, (spec, seed) in enumerate(instances) for group in groups]
     out: list[list[dict] | None] = [None] * len(tasks)
+    done, total = 0, len(instances) * len(tracks)
+    say(f"running {mspec.label}: {total} run(s) on {ex.executor_label(pool)}")
     for i, recs, exc in ex.completed(pool, ex.run_task, tasks):
         if exc is not None:
             recs = ex.failure_records(tasks[i], ex.one_line(exc))
@@ -285,10 +330,8 @@ def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], s
         for rec in recs:
             if results is not None:
                 write_record(Path(results), rec)
-            t = tasks[i]
-            say(f"{t['spec']['name']} seed {t['seed']} {rec['track']}: {mspec.label}")
-            if rec["status"] != "ok":
-                say(f"  error: {rec['error']['message']}")
+            done += 1
+            say(f"[{done}/{total}] finished {run_line(rec)}")
         out[i] = recs
     return [r for recs in out for r in recs or []]
 

@@ -178,7 +178,7 @@ def run_task(task: dict[str, Any]) -> list[dict[str, Any]]:
     faults are error records, as in :func:`smcbench.evaluate.run_one`.
     """
     import secrets
-    from .evaluate import run_one
+    from .evaluate import conclude, run_method_on
     host = socket.gethostname()
     spec, seed, private = spec_from_task(task), int(task["seed"]), bool(task.get("private"))
     method = MethodSpec(task["method"]["name"], dict(task["method"]["params"]))
@@ -208,10 +208,14 @@ def run_task(task: dict[str, Any]) -> list[dict[str, Any]]:
             raise TaskError(f"on {host}: dataset {spec.name!r} seed {seed} has content "
                             f"{ds.content_sha256[:16]} here, the submitter expects {expected[:16]} "
                             f"(another numpy or CPU?); not run")
+    # every track's method runs before any truth is read (a private instance simulates its
+    # truth only now); then each is scored
+    ran = [run_method_on(method, ds, track, seed, task.get("limits"), cache,
+                         require_full=private, hide=task.get("hide") or ())
+           for track in task["tracks"]]
     out = []
-    for track in task["tracks"]:
-        rec = run_one(method, ds, track, seed, task.get("command", ""), task.get("limits"),
-                      cache, require_full=private, hide=task.get("hide") or ())
+    for track, r in zip(task["tracks"], ran):
+        rec = conclude(r, ds, track, seed, task.get("command", ""), task.get("limits"), cache)
         if private:
             rec = dict(rec)
             rec["dataset"] = dict(rec["dataset"], private_seed=ds.test_seed,

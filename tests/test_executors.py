@@ -227,3 +227,19 @@ def test_task_descriptions_are_plain_json():
     task = _task()
     assert json.loads(json.dumps(task)) == task
     assert ex.spec_from_task(task).to_json() == task["spec"]
+
+
+def test_a_private_instance_has_no_truth_until_every_track_has_run(monkeypatch):
+    """The instance is simulated once for the method's inputs (truth dropped) and again for
+    the truth only after the method's runs of every track are in."""
+    import smcbench.dataset as dataset
+    import smcbench.evaluate as evaluate
+    events = []
+    real_sim, real_run = dataset.simulate, evaluate.run_method
+    monkeypatch.setattr(dataset, "simulate", lambda *a, **k: events.append("simulate") or real_sim(*a, **k))
+    monkeypatch.setattr(evaluate, "run_method", lambda *a, **k: events.append("run") or real_run(*a, **k))
+    task = _task(f"{BAD}:Good", private=True, content_sha256=None)
+    task["tracks"] = ["known-k", "unknown-k"]
+    recs = ex.run_task(task)
+    assert all(r["status"] == "ok" for r in recs)
+    assert events == ["simulate", "run", "run", "simulate"]

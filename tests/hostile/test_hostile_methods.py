@@ -71,7 +71,9 @@ def _run(tmp_path, cls, limits=None, params=None, method_file=HOSTILE):
     time.sleep(0.2)
     assert marked() == [], "a hostile process outlived its run"
     after = _snapshot()
-    new = sorted(set(after) - set(before) - {str(tmp_path.parents[1])})
+    # (the test process's own multiprocessing semaphores may appear in /dev/shm)
+    new = sorted(n for n in set(after) - set(before) - {str(tmp_path.parents[1])}
+                 if not n.startswith("/dev/shm/sem."))
     changed = sorted(k for k in before if k in after and after[k] != before[k]
                      and not k.startswith(str(Path("/tmp"))))
     assert not new or all(n.startswith(str(tmp_path.parents[1])) for n in new), new
