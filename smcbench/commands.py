@@ -107,8 +107,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_leaderboard(args: argparse.Namespace) -> int:
     from .leaderboard import write_leaderboard
     write_leaderboard(Path(args.results), Path(args.out),
-                      readme=Path(args.readme) if args.readme else None, variants=args.variants)
-    print(args.out)
+                      readme=Path(args.readme) if args.readme else None, variants=args.variants,
+                      csv=Path(args.csv) if args.csv else None,
+                      json_out=Path(args.json) if args.json else None,
+                      warn=lambda line: print(f"smcbench: {line}", file=sys.stderr))
+    for path in (args.out, args.csv, args.json):
+        if path:
+            print(path)
     return 0
 
 
@@ -180,6 +185,10 @@ def register(sub) -> None:
     s.add_argument("--readme", metavar="FILE", help="also refresh the headline table in this README")
     s.add_argument("--variants", action="store_true",
                    help="accept records of datasets with overrides (as written by reproduce --quick)")
+    s.add_argument("--csv", metavar="FILE",
+                   help="also write the per-run table (one row per record: seed, status, every "
+                        "metric, timing, hashes) as CSV")
+    s.add_argument("--json", metavar="FILE", help="also write the per-run table as JSON")
     s.set_defaults(func=cmd_leaderboard)
 
     s = sub.add_parser("reproduce", help="generate all standard datasets, run the baselines and "

@@ -12,6 +12,7 @@ escaped (:func:`md_cell`): a record cannot add rows, links or HTML to the markdo
 """
 from __future__ import annotations
 
+import json
 import re
 import unicodedata
 from collections import defaultdict
@@ -22,6 +23,7 @@ import numpy as np
 
 from .records import RecordError, iter_records, validate
 from .spec import SpecError, resolve, standard_names
+from .statistics import format_rank, rank_column, t_interval
 
 #: metrics an ok record must carry, per world
 REQUIRED_METRICS = {
@@ -137,27 +139,40 @@ def load_records(results: Path, variants: bool = False,
 
 
 # -- aggregation -------------------------------------------------------------------------------
+#: seeds with a result a method needs in a table to be ranked there (or, where no method of the
+#: table was run on that many, as in ``reproduce --quick``, the most any method was run on)
+REQUIRED_SEEDS = 5
+#: digits of the scores shown; exact ties on the shown value share a rank
+DIGITS = 3
+#: the mark of a headline cell in its column's best group, and of one not ranked
+BEST_MARK = " ◆"
+UNRANKED_MARK = " †"
+
+
 def _mean(vals):
     vals = [v for v in vals if v is not None]
     return float(np.mean(vals)) if vals else None
 
 
-def _std(vals):
-    vals = [v for v in vals if v is not None]
-    return float(np.std(vals)) if vals else None
-
-
-def _f(v, digits=3, signed=False):
+def _f(v, digits=DIGITS, signed=False):
     if v is None:
         return "–"
     return f"{v:+.{digits}f}" if signed else f"{v:.{digits}f}"
 
 
-def _pm(vals, digits=3):
-    m, s = _mean(vals), _std(vals)
-    if m is None:
+def _iv(vals, digits=DIGITS, signed=False) -> str:
+    """Mean ± half-width of the 95 % t interval over seeds; one value: the mean alone."""
+    iv = t_interval(vals)
+    if iv is None:
         return "–"
-    return f"{m:.{digits}f} ± {s:.{digits}f}"
+    if iv.half_width is None:
+        return _f(iv.mean, digits, signed)
+    return f"{_f(iv.mean, digits, signed)} ± {iv.half_width:.{digits}f}"
+
+
+def _primary(world: str) -> str:
+    """The score a table is ranked by (higher is better)."""
+    return "visual_field_accuracy" if world == "retina" else "ari"
 
 
 #: what a row says about where its records come from
@@ -193,7 +208,7 @@ class Row:
     """One method (name + hyper-parameters; public, private-seed, or verified) on one dataset
     and track."""
 
-    def __init__(self, recs: list[dict], verified: bool = False):
+    def __init__(self, recs: list[dict], verified: bool = False, key: tuple = ()):
         self.recs = sorted(recs, key=lambda r: r["seed"])
         self.ok = [r for r in self.recs if r["status"] == "ok"]
         m = self.recs[0]["method"]
@@ -202,9 +217,20 @@ class Row:
         self.code = m.get("code", "")
         self.private = self.recs[0]["dataset"].get("private_seed") is not None
         self.verified = verified
+        self.key = key
 
     def metric(self, key):
         return [r["metrics"].get(key) for r in self.ok]
+
+    def scores(self, key) -> dict[int, float]:
+        """seed -> score of the ok records (paired by seed number)."""
+        return {r["seed"]: r["metrics"].get(key) for r in self.ok
+                if r["metrics"].get(key) is not None}
+
+    def seeds(self) -> str:
+        """Seeds with a result, and the failed runs: ``4 (1 failed)``."""
+        failed = len(self.recs) - len(self.ok)
+        return f"{len(self.ok)}" + (f" ({failed} failed)" if failed else "")
 
     def display(self) -> str:
         """The method as escaped markdown (a link to its code when that is a plain path)."""
@@ -221,10 +247,8 @@ class Row:
         return self.display() + (UNSIGNED_PRIVATE_MARK if self.private else "")
 
     def sort_key(self, world: str):
-        if world == "retina":
-            return (-(_mean(self.metric("visual_field_accuracy")) or -1.0),
-                    -(_mean(self.metric("bits_gained")) or -1e9), self.display())
-        return (-(_mean(self.metric("ari")) if self.ok else -2.0), self.display())
+        """Order of the reference rows (they are never ranked): by score."""
+        return (-(_mean(self.metric(_primary(world))) if self.ok else -2.0), self.display())
 
 
 def _rows(recs: Iterable[dict], verified: Callable[[dict], bool] = _never) -> list[Row]:
@@ -234,7 +258,7 @@ def _rows(recs: Iterable[dict], verified: Callable[[dict], bool] = _never) -> li
         key = (r["method"]["name"], repr(sorted(r["method"]["params"].items())),
                r["dataset"].get("private_seed") is not None, verified(r))
         groups[key].append(r)
-    return [Row(v, verified=k[3]) for k, v in sorted(groups.items())]
+    return [Row(v, verified=k[3], key=k) for k, v in sorted(groups.items())]
 
 
 def _sections(records: list[dict]) -> dict[tuple[str, str], list[dict]]:
@@ -256,39 +280,163 @@ def _world(name: str) -> str:
     return resolve(name).world
 
 
+class Section:
+    """One table (dataset, track): its rows, which are ranked, and how (:func:`rank_column`).
+
+    A method is ranked when it has a result on the required seeds (:data:`REQUIRED_SEEDS`, or
+    the most seeds any method of the table was run on when that is fewer); the others are
+    ``incomplete`` (``{row: what is missing}``) and, like reference rows, never ranked or tested.
+    """
+
+    def __init__(self, name: str, track: str, recs: list[dict],
+                 verified: Callable[[dict], bool] = _never):
+        self.name, self.track = name, track
+        self.world = _world(name)
+        self.metric = _primary(self.world)
+        rows = _rows(recs, verified)
+        self.refs = sorted([r for r in rows if r.reference], key=lambda r: r.sort_key(self.world))
+        methods = [r for r in rows if not r.reference]
+        attempted = max((len({x["seed"] for x in r.recs}) for r in methods), default=0)
+        self.required = min(REQUIRED_SEEDS, attempted)
+        self.incomplete: dict[Row, str] = {}
+        complete = []
+        for r in methods:
+            n = len(r.scores(self.metric))
+            if n >= max(self.required, 1):
+                complete.append(r)
+            else:
+                failed = len(r.recs) - len(r.ok)
+                self.incomplete[r] = (f"{n} of {self.required} seeds"
+                                      + (f" ({failed} failed)" if failed else ""))
+        self.ranked = rank_column({r: r.scores(self.metric) for r in complete}, digits=DIGITS)
+        counts = defaultdict(int)
+        for res in self.ranked.values():
+            counts[res.rank] += 1
+        self._shared = counts
+        self.methods = sorted(self.ranked, key=lambda r: (self.ranked[r].rank, r.display()))
+        self.unranked = sorted(self.incomplete, key=lambda r: r.display())
+
+    @property
+    def heading(self) -> str:
+        return f"{md_cell(self.name)} — {md_cell(self.track)}"
+
+    def rank_cell(self, row: Row) -> str:
+        if row.reference:
+            return "ref"
+        res = self.ranked.get(row)
+        if res is None:
+            return "–"
+        return format_rank(res.rank, self._shared[res.rank] > 1)
+
+    def p_cell(self, row: Row) -> str:
+        res = self.ranked.get(row)
+        if res is None:
+            return "–"
+        if res.p_holm is None:
+            return "best"
+        return f"{res.p_holm:.3f}"
+
+    def best_group(self, row: Row) -> bool:
+        res = self.ranked.get(row)
+        return res is not None and res.best_group
+
+
 def section_table(name: str, track: str, recs: list[dict],
-                  verified: Callable[[dict], bool] = _never) -> tuple[list[str], list[Row]]:
-    world = _world(name)
-    rows = _rows(recs, verified)
-    methods = sorted([r for r in rows if not r.reference], key=lambda r: r.sort_key(world))
-    refs = sorted([r for r in rows if r.reference], key=lambda r: r.sort_key(world))
+                  verified: Callable[[dict], bool] = _never,
+                  section: Section | None = None) -> tuple[list[str], list[Row]]:
+    """The markdown lines of one section and its ranked rows (best first)."""
+    sec = section or Section(name, track, recs, verified)
+    world = sec.world
     if world == "retina":
-        head = ["rank", "method", "VF accuracy", "leftover predictability (bits)", "NLL (nats)",
-                "bits gained", "fit (s)", "peak MiB", "seeds", "smcbench", "date"]
+        head = ["rank", "method", "VF accuracy", "p vs best (Holm)",
+                "leftover predictability (bits)", "NLL (nats)", "bits gained", "fit (s)",
+                "peak MiB", "seeds", "smcbench", "date"]
     else:
-        head = ["rank", "method", "ARI mean ± std", "ARI min", "AMI", "NLL (nats)",
+        head = ["rank", "method", "ARI", "p vs best (Holm)", "ARI min", "AMI", "NLL (nats)",
                 "bits gained", "fit (s)", "peak MiB", "seeds", "smcbench", "date"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for i, row in enumerate(methods + refs):
-        rank = "ref" if row.reference else str(i + 1)
-        label = row.title()
-        seeds = f"{len(row.ok)}" + (f" ({len(row.recs) - len(row.ok)} failed)"
-                                    if len(row.ok) < len(row.recs) else "")
-        fit = _mean([r["timing"].get("fit_s") for r in row.ok])
-        mem = _mean([r["timing"].get("peak_memory_mb") for r in row.ok])
+    for row in sec.methods + sec.unranked + sec.refs:
+        fit = [r["timing"].get("fit_s") for r in row.ok]
+        mem = [r["timing"].get("peak_memory_mb") for r in row.ok]
         versions = md_cell(", ".join(sorted({r["versions"]["smcbench"] for r in row.recs})))
         date = md_cell(max(r.get("date", "") for r in row.recs))
-        common = [_f(_mean(row.metric("nll_nats"))), _f(_mean(row.metric("bits_gained")), signed=True),
-                  _f(fit, 1), _f(mem, 0), seeds, versions, date]
+        common = [_iv(row.metric("nll_nats")), _iv(row.metric("bits_gained"), signed=True),
+                  _iv(fit, 1), _iv(mem, 0), row.seeds(), versions, date]
+        first = [sec.rank_cell(row), row.title()]
         if world == "retina":
-            cells = [rank, label, _pm(row.metric("visual_field_accuracy")),
-                     _f(_mean(row.metric("env_predictability_bits")))] + common
+            cells = first + [_iv(row.metric("visual_field_accuracy")), sec.p_cell(row),
+                             _iv(row.metric("env_predictability_bits"))] + common
         else:
             aris = [v for v in row.metric("ari") if v is not None]
-            cells = [rank, label, _pm(aris), _f(min(aris) if aris else None),
-                     _f(_mean(row.metric("ami")))] + common
+            cells = first + [_iv(aris), sec.p_cell(row), _f(min(aris) if aris else None),
+                             _iv(row.metric("ami"))] + common
         lines.append("| " + " | ".join(cells) + " |")
-    return lines, methods
+    return lines, sec.methods
+
+
+HEADER = (
+    "Generated by `smcbench leaderboard` from the result records in `results/`; do not edit "
+    "by hand. `smcbench reproduce` regenerates the data, reruns what changed, and rewrites "
+    "this file. ARI on the test split against the hidden truth (objects: pure patches only); "
+    "NLL of counterfactual queries in nats per query and bits per query gained over the "
+    "marginal predictor; retina: visual-field map accuracy. Reference rows are computed by the "
+    "evaluator: `@truth`, `@chance` (random labels), `@marginal` (one contingency). ✓ verified: "
+    "records from `--private-seed` runs, each signed by a maintainer key listed in "
+    "`smcbench/keys/maintainers.json`; private-seed records without such a signature are shown "
+    "as (private seed, unsigned).")
+
+STATS_TEXT = (
+    "How to read the numbers: every value is the mean over seeds ± the half-width of its 95 % "
+    "Student t interval over the N seeds of the row (t with N − 1 degrees of freedom; one seed: "
+    "the mean alone; identical values: ± 0.000). In each table (one dataset and track; a "
+    "headline column is the table of its dataset and track) every ranked method is compared "
+    "with the best by mean on the seeds both have, by an exact one-sided paired sign-flip "
+    "permutation test of the per-seed differences (all 2^N sign patterns), Holm-corrected "
+    "over the table's comparisons at α = 0.05 (column p vs best (Holm)). Rank 1= is shared by "
+    "the best and every method not significantly worse than it (◆ in the headline); the other "
+    "methods follow by mean, equal means (to the digits shown) sharing the average of their "
+    "places: no tie is broken by name. With 5 seeds no p-value can be below 1/32 = 0.031, so "
+    "in a table of three or more ranked methods Holm needs p ≤ 0.025 for the first comparison "
+    "and no difference can be significant: methods sharing rank 1 are not shown to be equal, "
+    "only not shown to differ. Only methods with a result on the required 5 seeds (or, where "
+    "no method of a table was run on 5, on as many as any) are ranked and tested; the others "
+    "have rank – († in the headline) and are listed under Incomplete entries; reference rows "
+    "are never ranked or tested. The per-seed values: `smcbench leaderboard --csv FILE` (or "
+    "`--json FILE`).")
+
+SUMMARY_TITLE = "## Summary: mean rank over datasets and tracks"
+INCOMPLETE_TITLE = "## Incomplete entries (not ranked in the summary)"
+
+
+def _board(records: list[dict], keys=None) -> tuple[str, list[str]]:
+    """The markdown and one warning line per incomplete entry."""
+    verified = verifier(records, keys)
+    sections = [Section(name, track, recs, verified)
+                for (name, track), recs in _sections(records).items()]
+    out = ["# smcbench leaderboard", "", HEADER, "", STATS_TEXT, ""]
+    out += [HEADLINE_TITLE, ""] + headline(records, verified, sections) + [""]
+    for sec in sections:
+        if not sec.name.startswith("wall-sweep-"):
+            out += [f"## {sec.heading}", ""] + section_table(
+                sec.name, sec.track, [], verified, sec)[0] + [""]
+    sweep = sweep_table(records, verified)
+    if sweep:
+        out += ["## Difficulty sweep (wall, known-k): ARI against p_env / p_motor", "",
+                "The paper predicts that subgraphs can be found only while the environment changes "
+                "less often than the motors (p_env / p_motor < 1).", ""] + sweep + [""]
+        for sec in sections:
+            if sec.name.startswith("wall-sweep-"):
+                out += [f"### {sec.heading}", ""] + section_table(
+                    sec.name, sec.track, [], verified, sec)[0] + [""]
+    summary, incomplete, warnings = summary_tables(sections)
+    if summary:
+        out += [SUMMARY_TITLE, ""] + summary + [
+            "", "Mean of the shared ranks over the tables (dataset and track; a column of the "
+            "comparison) a method is ranked in, and the number of tables in which it is in the "
+            "best group (rank 1=). Only entries ranked in every table are listed here.", ""]
+    if incomplete:
+        out += [INCOMPLETE_TITLE, ""] + incomplete + [""]
+    return "\n".join(out), warnings
 
 
 def render(records: list[dict], keys=None) -> str:
@@ -296,70 +444,126 @@ def render(records: list[dict], keys=None) -> str:
 
     ``keys``: the public keys whose signatures count (default: the maintainers' published keys).
     """
-    sections = _sections(records)
-    verified = verifier(records, keys)
-    out = ["# smcbench leaderboard", "",
-           "Generated by `smcbench leaderboard` from the result records in `results/`; do not edit "
-           "by hand. `smcbench reproduce` regenerates the data, reruns what changed, and rewrites "
-           "this file. Mean ± std over seeds; ARI on the test split against the hidden truth "
-           "(objects: pure patches only); NLL of counterfactual queries in nats per query and bits "
-           "per query gained over the marginal predictor; retina: visual-field map accuracy. "
-           "Reference rows are computed by the evaluator: `@truth`, `@chance` (random labels), "
-           "`@marginal` (one contingency). ✓ verified: records from `--private-seed` runs, each "
-           "signed by a maintainer key listed in `smcbench/keys/maintainers.json`; private-seed "
-           "records without such a signature are shown as (private seed, unsigned).", ""]
-    out += [HEADLINE_TITLE, ""] + headline(records, verified) + [""]
-    ranks: dict[str, list[int]] = defaultdict(list)
-    for (name, track), recs in sections.items():
-        lines, methods = section_table(name, track, recs, verified)
-        if name.startswith("wall-sweep-"):
+    return _board(records, keys)[0]
+
+
+def incomplete_warnings(records: list[dict], keys=None) -> list[str]:
+    """One line per entry that is not ranked in the summary, saying what it lacks."""
+    return _board(records, keys)[1]
+
+
+def _list(items: list[str], most: int = 4) -> str:
+    if len(items) <= most:
+        return ", ".join(items)
+    return ", ".join(items[:most]) + f" and {len(items) - most} more"
+
+
+def summary_tables(sections: list[Section]) -> tuple[list[str], list[str], list[str]]:
+    """The summary (entries ranked in every table), the incomplete entries, their warnings.
+
+    An entry is a row title (method, hyper-parameters, verified or not).  It is incomplete when
+    a table with other methods has no row of it, or its row there lacks seeds; it is then
+    listed with what it lacks instead of being ranked beside the complete entries.
+    """
+    tables = [s for s in sections if s.methods or s.unranked]
+    rows: dict[str, dict[int, Row]] = defaultdict(dict)
+    for i, sec in enumerate(tables):
+        for row in sec.methods + sec.unranked:
+            rows[row.title()][i] = row
+    complete, lacking = [], []
+    for title, where in rows.items():
+        short = [f"{tables[i].name} {tables[i].track}: {tables[i].incomplete[r]}"
+                 for i, r in sorted(where.items()) if r in tables[i].incomplete]
+        missing = [f"{t.name} {t.track}" for i, t in enumerate(tables) if i not in where]
+        if not short and not missing:
+            complete.append(title)
             continue
-        out += [f"## {md_cell(name)} — {md_cell(track)}", ""] + lines + [""]
-        for i, row in enumerate(methods):
-            ranks[row.title()].append(i + 1)
-    sweep = sweep_table(records, verified)
-    if sweep:
-        out += ["## Difficulty sweep (wall, known-k): ARI against p_env / p_motor", "",
-                "The paper predicts that subgraphs can be found only while the environment changes "
-                "less often than the motors (p_env / p_motor < 1).", ""] + sweep + [""]
-        for (name, track), recs in sections.items():
-            if name.startswith("wall-sweep-"):
-                lines, methods = section_table(name, track, recs, verified)
-                out += [f"### {md_cell(name)} — {md_cell(track)}", ""] + lines + [""]
-                for i, row in enumerate(methods):
-                    ranks[row.title()].append(i + 1)
-    if ranks:
-        out += ["## Summary: mean rank over datasets and tracks", "",
-                "| method | mean rank | sections |", "|---|---|---|"]
-        for label, rs in sorted(ranks.items(), key=lambda kv: (np.mean(kv[1]), kv[0])):
-            out.append(f"| {label} | {np.mean(rs):.2f} | {len(rs)} |")
-        out.append("")
-    return "\n".join(out)
+        what = short + ([f"no record in {len(missing)} of {len(tables)} tables: "
+                         f"{_list(missing)}"] if missing else [])
+        lacking.append((title, where, "; ".join(what)))
+    summary, incomplete, warnings = [], [], []
+    if complete:
+        n = len(tables)
+        summary = ["| method | mean shared rank | columns best (of " f"{n}) | sections |",
+                   "|---|---|---|---|"]
+        stats_of = {}
+        for title in complete:
+            where = rows[title]
+            ranks = [tables[i].ranked[r].rank for i, r in where.items()]
+            best = sum(tables[i].ranked[r].best_group for i, r in where.items())
+            stats_of[title] = (float(np.mean(ranks)), best, len(ranks))
+        for title in sorted(complete, key=lambda t: (round(stats_of[t][0], 2), -stats_of[t][1],
+                                                     t)):
+            mean, best, k = stats_of[title]
+            summary.append(f"| {title} | {mean:.2f} | {best} | {k} |")
+    if lacking:
+        incomplete = ["| method | tables | missing |", "|---|---|---|"]
+        for title, where, what in sorted(lacking, key=lambda x: x[0]):
+            incomplete.append(f"| {title} | {len(where)} of {len(tables)} | {md_cell(what)} |")
+            some = next(iter(where.values()))
+            params = ", ".join(f"{k}={v}" for k, v in sorted(some.params.items()))
+            label = md_cell(some.label + (f" ({params})" if params else "")
+                            + (" ✓" if some.verified else "")
+                            + (" (private seed)" if some.private and not some.verified else ""))
+            warnings.append(f"warning: {label}: incomplete, not ranked: {md_cell(what)}")
+    return summary, incomplete, warnings
 
 
-def headline(records: list[dict], verified: Callable[[dict], bool] = _never) -> list[str]:
+def headline(records: list[dict], verified: Callable[[dict], bool] = _never,
+             sections: list[Section] | None = None) -> list[str]:
     """Known-k ARI (retina: visual-field accuracy) per dataset and method: the README table.
 
     A dataset listed in ``HEADLINE_TRACK`` shows that track instead (wall-unknown-k: unknown-k).
-    Verified records (``verified(rec)``) make their own rows, marked ✓.
+    Each cell is the mean ± 95 % t half-width over seeds; ◆ marks the column's best group and †
+    a method not ranked there (:class:`Section`).  Verified records (``verified(rec)``) make
+    their own rows, marked ✓.
     """
     names = [n for n in HEADLINE if any(r["dataset"]["name"] == n for r in records)]
-    by = defaultdict(list)
-    for r in records:
-        name = r["dataset"]["name"]
-        if (name in names and r["status"] == "ok"
-                and r["track"] == HEADLINE_TRACK.get(name, "known-k")):
-            by[(r["method"]["label"], r["method"].get("reference", False), verified(r))].append(r)
-    methods = sorted(by, key=lambda m: (m[1], BASELINE_ORDER.index(m[0]) if m[0] in BASELINE_ORDER
-                                        else 99, m[0], m[2]))
+    if sections is None:
+        sections = [Section(n, t, recs, verified) for (n, t), recs in _sections(records).items()]
+    cols = []
+    for n in names:
+        track = HEADLINE_TRACK.get(n, "known-k")
+        cols.append(next((s for s in sections if (s.name, s.track) == (n, track)), None))
+    entries: dict[tuple, dict[int, Row]] = defaultdict(dict)
+    for j, sec in enumerate(cols):
+        for row in (sec.methods + sec.unranked + sec.refs) if sec else []:
+            if row.ok:
+                entries[row.key][j] = row
+    first = {k: next(iter(v.values())) for k, v in entries.items()}
+
+    def label(row: Row) -> str:
+        return (f"*{md_cell(row.label)}*" if row.reference else md_cell(row.label)) + (
+            " ✓" if row.verified else "")
+
+    texts = {k: label(r) for k, r in first.items()}
+    taken = defaultdict(int)
+    for t in texts.values():
+        taken[t] += 1
+    for k, r in first.items():
+        if taken[texts[k]] > 1:               # the same label twice: say which is which
+            params = ", ".join(f"{a}={b}" for a, b in sorted(r.params.items()))
+            texts[k] += (f" ({md_cell(params)})" if params else "") + (
+                UNSIGNED_PRIVATE_MARK if r.private and not r.verified else "")
+    order = sorted(entries, key=lambda k: (first[k].reference,
+                                           BASELINE_ORDER.index(first[k].label)
+                                           if first[k].label in BASELINE_ORDER else 99,
+                                           first[k].label, first[k].verified, k))
     head = ["method"] + [f"{n} {'VF acc' if n.startswith('retina') else 'ARI'}" for n in names]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for m in methods:
-        cells = [(f"*{md_cell(m[0])}*" if m[1] else md_cell(m[0])) + (" ✓" if m[2] else "")]
-        for n in names:
-            key = "visual_field_accuracy" if n.startswith("retina") else "ari"
-            vals = [r["metrics"].get(key) for r in by[m] if r["dataset"]["name"] == n]
-            cells.append(_pm(vals))
+    for k in order:
+        cells = [texts[k]]
+        for j, sec in enumerate(cols):
+            row = entries[k].get(j)
+            if row is None:
+                cells.append("–")
+                continue
+            cell = _iv(row.metric(sec.metric))
+            if sec.best_group(row):
+                cell += BEST_MARK
+            elif not row.reference and row not in sec.ranked:
+                cell += UNRANKED_MARK
+            cells.append(cell)
         lines.append("| " + " | ".join(cells) + " |")
     return lines
 
@@ -379,23 +583,100 @@ def sweep_table(records: list[dict], verified: Callable[[dict], bool] = _never) 
     lines = ["| method | " + " | ".join(f"{c:g}" for c in cols) + " |", "|" + "---|" * (len(cols) + 1)]
     for key in sorted(pts, key=lambda m: (m[0].startswith("@"), m)):
         label = md_cell(key[0]) + (" ✓" if key[1] else "")
-        lines.append(f"| {label} | " + " | ".join(_f(_mean(pts[key].get(c, []))) for c in cols) + " |")
+        lines.append(f"| {label} | " + " | ".join(_iv(pts[key].get(c, [])) for c in cols) + " |")
     return lines
 
 
+# -- the per-run table -------------------------------------------------------------------------
+RUN_COLUMNS = ("dataset", "track", "method", "method_name", "params", "reference", "verified",
+               "private_seed", "seed", "status")
+RUN_TAIL = ("fit_s", "peak_memory_mb", "code_sha256", "content_sha256")
+
+
+def run_table(records: list[dict], keys=None) -> tuple[list[str], list[list[Any]]]:
+    """The per-run table the markdown is built from: column names and one row per record.
+
+    Columns: :data:`RUN_COLUMNS`, every metric any record carries (sorted by name; a metric
+    named like another column gets a ``metric:`` prefix), then :data:`RUN_TAIL`.  Rows are in
+    a fixed order (dataset as in the leaderboard, track, method, seed), so the same records
+    give the same table.
+    """
+    verified = verifier(records, keys)
+    fixed = set(RUN_COLUMNS) | set(RUN_TAIL)
+    metrics = sorted({k for r in records for k in r["metrics"]})
+    names = [f"metric:{m}" if m in fixed else m for m in metrics]
+    rows = []
+    for r in records:
+        m, d = r["method"], r["dataset"]
+        row = [d["name"], r["track"], m["label"], m["name"],
+               json.dumps(m["params"], sort_keys=True, ensure_ascii=False), bool(m["reference"]),
+               bool(verified(r)), d.get("private_seed") is not None, r["seed"], r["status"]]
+        row += [r["metrics"].get(k) for k in metrics]
+        row += [r["timing"].get("fit_s"), r["timing"].get("peak_memory_mb"),
+                m.get("code_sha256"), d.get("content_sha256")]
+        rows.append((_dataset_order(d["name"]), r["track"], m["label"], m["name"], row[4],
+                     row[6], row[7], r["seed"], r["status"], r.get("digest", ""), row))
+    rows.sort(key=lambda x: x[:-1])
+    return list(RUN_COLUMNS) + names + list(RUN_TAIL), [x[-1] for x in rows]
+
+
+def records_frame(records: list[dict], keys=None):
+    """The per-run table (:func:`run_table`) as a :class:`pandas.DataFrame`."""
+    import pandas as pd
+    columns, rows = run_table(records, keys)
+    return pd.DataFrame(rows, columns=columns)
+
+
+def runs_csv(records: list[dict], keys=None) -> str:
+    """The per-run table as CSV (empty cell: no value; numbers as Python writes them)."""
+    import csv
+    import io
+    columns, rows = run_table(records, keys)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for row in rows:
+        w.writerow(["" if v is None else ("true" if v is True else "false" if v is False else v)
+                    for v in row])
+    return buf.getvalue()
+
+
+def runs_json(records: list[dict], keys=None) -> str:
+    """The per-run table as a JSON list of objects (one per record, columns in order)."""
+    columns, rows = run_table(records, keys)
+    return json.dumps([dict(zip(columns, row)) for row in rows], indent=1,
+                      allow_nan=False) + "\n"
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    import os
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
 def write_leaderboard(results: Path, out: Path, readme: Path | None = None,
-                      variants: bool = False, keys=None) -> str:
-    """Render from ``results`` into ``out`` (atomically); optionally refresh README's table.
+                      variants: bool = False, keys=None, csv: Path | None = None,
+                      json_out: Path | None = None,
+                      warn: Callable[[str], None] | None = None) -> str:
+    """Render from ``results`` into ``out`` (atomically); optionally refresh README's table and
+    write the per-run table as CSV (``csv``) and JSON (``json_out``).  ``warn`` gets one line
+    per incomplete entry.
 
     Nothing is written when a record is refused."""
-    import os
-    text = render([rec for _, rec in load_records(results, variants, keys)], keys) + "\n"
-    out = Path(out)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, out)
+    records = [rec for _, rec in load_records(results, variants, keys)]
+    text, warnings = _board(records, keys)
+    text += "\n"
+    _write_atomic(Path(out), text)
     if readme is not None:
         update_readme(Path(readme), text)
+    if csv is not None:
+        _write_atomic(Path(csv), runs_csv(records, keys))
+    if json_out is not None:
+        _write_atomic(Path(json_out), runs_json(records, keys))
+    for line in warnings if warn else ():
+        warn(line)
     return text
 
 

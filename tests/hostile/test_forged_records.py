@@ -115,7 +115,7 @@ def test_an_unsigned_private_seed_record_renders_without_the_verified_mark(base,
     _write(tmp_path / "results", _private(base))
     text = render([rec for _, rec in load_records(tmp_path / "results")])
     row, = [line for line in _section(text, "## wall — known-k")[2:]]
-    assert "✓" not in row and "(private seed, unsigned)" in row and "1.000 ± 0.000" in row
+    assert "✓" not in row and "(private seed, unsigned)" in row and "| 1.000 | best |" in row
     assert "✓" not in "\n".join(_section(text, "## Headline (known-k track; wall-unknown-k: "
                                                "unknown-k track)"))
 
@@ -220,7 +220,7 @@ def test_verified_and_unverified_rows_of_one_method_never_merge(base, trusted, t
     assert len(summary) == 4 and sum("✓ verified" in r for r in summary) == 1
     head = _section(text, "## Headline (known-k track; wall-unknown-k: unknown-k track)")
     assert [r for r in head if r.startswith("| Mine")] == [
-        "| Mine | 1.000 ± 0.000 |", "| Mine ✓ | 1.000 ± 0.000 |"]
+        "| Mine | 1.000 ◆ |", "| Mine ✓ | 1.000 ◆ |"]               # one seed: the mean alone
 
 
 # -- markdown injection ------------------------------------------------------------------------
