@@ -2,7 +2,13 @@
 
 ``render(records)`` returns markdown: a headline table, one section per dataset and track
 (methods ranked by ARI, or by visual-field accuracy on retina; reference rows marked), the
-difficulty sweep, and a summary of mean ranks.  The same records give the same bytes.  Records
+difficulty sweep, a summary of mean shared ranks, and the incomplete entries.  Every value is a
+mean ± the half-width of its 95 % t interval over seeds; in each table the methods are compared
+with the best by an exact paired sign-flip test, Holm-corrected, and share rank 1= when not
+significantly worse (:mod:`smcbench.statistics`; never a tie broken by name).  Methods lacking
+seeds or tables are not ranked (:class:`Section`, :func:`summary_tables`).  :func:`run_table`
+(``--csv``, ``--json``, :func:`records_frame`) is the per-run table it is all built from.  The
+same records give the same bytes.  Records
 that cannot be trusted (malformed, edited, of another dataset version or content hash, missing a
 metric, or whose signature does not verify) stop the rendering with a one-line
 :class:`LeaderboardError` naming the file.  A row is ✓ verified only if its records come from
@@ -332,8 +338,9 @@ class Section:
         res = self.ranked.get(row)
         if res is None:
             return "–"
-        if res.p_holm is None:
-            return "best"
+        top = max(r.mean for r in self.ranked.values())
+        if res.p_holm is None or round(res.mean, DIGITS) == round(top, DIGITS):
+            return "best"                   # the best, and any equal to it to the digits shown
         return f"{res.p_holm:.3f}"
 
     def best_group(self, row: Row) -> bool:

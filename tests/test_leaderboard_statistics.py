@@ -109,7 +109,7 @@ def test_two_methods_with_identical_per_seed_scores_share_a_rank():
     text = render(board({"alpha": TEN, "beta": TEN, "gamma": low}))
     rows = section(text)
     assert [rows[m][0] for m in ("alpha", "beta", "gamma")] == ["1=", "1=", "3"]
-    assert {rows["alpha"][3], rows["beta"][3]} == {"best", "1.000"}
+    assert rows["alpha"][3] == rows["beta"][3] == "best"             # neither named the best
     assert rows["gamma"][3] == "0.002"                      # 1/1024, Holm over 2 comparisons
 
 
