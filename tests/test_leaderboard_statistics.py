@@ -206,3 +206,14 @@ def test_the_per_run_table_has_one_row_per_record_and_the_same_bytes_twice(tmp_p
     frame = records_frame(recs)
     assert len(frame) == len(recs) and list(frame.columns) == lines[0].split(",")
     assert frame.loc[frame.method == "beta", "ari"].tolist() == TEN[5:]
+
+
+def test_a_method_missing_a_table_is_listed_as_incomplete_and_not_in_the_summary():
+    recs = board({"alpha": TEN[:5], "beta": TEN[5:]})
+    for r in board({"alpha": TEN[:5]}):
+        recs.append(seal({**{k: v for k, v in r.items() if k != "digest"}, "track": "unknown-k"}))
+    text = render(recs)
+    assert section(text)["beta"][0] == "1="                  # ranked where it was run
+    assert set(section(text, SUMMARY)) == {"alpha"}
+    assert section(text, INCOMPLETE)["beta"][1:] == [
+        "1 of 2", "no record in 1 of 2 tables: wall unknown-k"]
