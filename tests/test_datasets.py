@@ -10,7 +10,7 @@ import smcbench
 from smcbench.generate import VerifyError, generate, verify
 from smcbench.spec import SpecError, resolve, standard_names
 
-from conftest import SMALL, run_cli
+from conftest import ROOT, SMALL, run_cli
 
 
 def test_every_standard_spec_resolves_to_a_valid_world():
@@ -171,3 +171,12 @@ def test_observations_batches_cover_all_rows(small_instances):
     np.testing.assert_array_equal(np.concatenate([p.sensor for p in parts]), obs.sensor)
     i, j = obs.transitions()
     assert (obs.episode[i] == obs.episode[j]).all() and len(i) == len(obs) - len(np.unique(obs.episode))
+
+
+def test_every_subpackage_is_installed_by_a_plain_pip_install():
+    """``pip install .`` installs only the packages pyproject lists (an editable install would
+    hide a missing one): every folder of smcbench with an __init__.py must be listed."""
+    import tomllib
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "smcbench").rglob("__init__.py")}
+    assert found <= listed, sorted(found - listed)
