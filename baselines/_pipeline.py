@@ -2,15 +2,17 @@
 
 Everything here uses only smcbench's public toolkit (:mod:`smcbench.graph`,
 :mod:`smcbench.partition`) and the observations a method receives, exactly as a user's method
-would.  A baseline is this pipeline plus one partition rule (:meth:`Pipeline._partition`).
+would.  A baseline is this pipeline plus one partition rule (:meth:`Pipeline._partition`).  The
+pipeline follows the form of the agent's body as its description states it
+(:func:`sensorimotor_form`), not the world's name, so a new world of a known form runs as is:
 
-* wall — k-means states of standardised (sensor, motor) (K = 430, as in the paper), transition
+* continuous motor, no command set (the wall) — k-means states of standardised (sensor, motor) (K = 430, as in the paper), transition
   counts of consecutive steps, ``T`` row-normalised, affinity ``(T + T^T) / 2``.
-* objects — exact patch states of the first scene (optionally the paper's salient 10 %), and the
+* discrete moves, patch readings (the objects) — exact patch states of the first scene (optionally the paper's salient 10 %), and the
   recurrence frequency, over scenes, of each of its differential transitions (all displacements:
   small ones alone fragment the graph); states never seen in the first scene go to the least
   recurrent subgraph (the first scene's background, the paper's "weakly predictable" one).
-* retina — the paper skips the subgraph step: the K = 10 codebook shared by the fields, then the
+* a camera of receptive fields with a saccade set (the retina) — the paper skips the subgraph step: the K = 10 codebook shared by the fields, then the
   visual-field map read off the predictability of field pairs per saccade.
 """
 from __future__ import annotations
@@ -19,6 +21,19 @@ import numpy as np
 import scipy.sparse as sp
 
 from smcbench import graph
+
+
+FORMS = ("continuous", "patches", "fields")
+
+
+def sensorimotor_form(description: dict) -> str:
+    """The body's form: ``"fields"`` (receptive fields listed), ``"continuous"`` (no discrete
+    command set), else ``"patches"`` (discrete displacements between sensor positions)."""
+    if description.get("fields") is not None:
+        return "fields"
+    if description.get("commands") is None:
+        return "continuous"
+    return "patches"
 
 
 class Pipeline:
@@ -38,10 +53,11 @@ class Pipeline:
 
     # -- protocol ---------------------------------------------------------------------------------
     def fit(self, obs) -> "Pipeline":
-        self.world_ = obs.description["world"]
+        self.world_ = obs.description.get("world", "")
+        self.form_ = sensorimotor_form(obs.description)
         if not isinstance(self.n_states, int) or self.n_states < 2:
             raise ValueError(f"n_states must be an integer >= 2, got {self.n_states!r}")
-        getattr(self, f"_fit_{self.world_}")(obs)
+        getattr(self, f"_fit_{self.form_}")(obs)
         self.summary_ = {"n_states": int(len(self.partition_)),
                          "n_subgraphs": int(self.partition_.max()) + 1}
         for name in ("k_", "inflation_", "resolution_"):
@@ -50,10 +66,10 @@ class Pipeline:
         return self
 
     def predict(self, obs) -> np.ndarray:
-        if self.world_ == "wall":
+        if self.form_ == "continuous":
             states = self.states_model_.transform(graph.sensorimotor_features(obs))
             return graph.labels_from_partition(states, self.partition_, self.fallback_)
-        if self.world_ == "objects":
+        if self.form_ == "patches":
             states = self.states_model_.transform(obs.sensor)
             return graph.labels_from_partition(states, self.partition_, self.fallback_)
         return np.zeros(len(obs), dtype=np.int64)
@@ -61,8 +77,8 @@ class Pipeline:
     def visual_field_map(self) -> np.ndarray:
         return self.visual_field_map_
 
-    # -- worlds -----------------------------------------------------------------------------------
-    def _fit_wall(self, obs) -> None:
+    # -- forms ------------------------------------------------------------------------------------
+    def _fit_continuous(self, obs) -> None:
         model = graph.KMeansStates(self.n_states, seed=self.seed).fit(graph.sensorimotor_features(obs))
         counts = graph.transition_counts(model.states_, obs.episode, self.n_states)
         self.transition_matrix_ = graph.row_normalize(counts)
@@ -72,7 +88,7 @@ class Pipeline:
         sizes = np.bincount(self.partition_[model.states_])
         self.fallback_ = int(sizes.argmax())
 
-    def _fit_objects(self, obs) -> None:
+    def _fit_patches(self, obs) -> None:
         first = obs.episode == obs.episode[0]
         model = graph.PatchStates(salient=self.salient).fit(obs.sensor[first])
         states = model.transform(obs.sensor)
@@ -88,7 +104,7 @@ class Pipeline:
             np.maximum(np.bincount(self.partition_, minlength=k), 1)
         self.fallback_ = int(mean_presence.argmin())
 
-    def _fit_retina(self, obs) -> None:
+    def _fit_fields(self, obs) -> None:
         commands = np.asarray(obs.description["commands"])
         self.codebook_ = graph.field_codebook(obs, self.n_codes, seed=self.seed)
         codes = graph.encode_fields(obs, self.codebook_)

@@ -52,9 +52,8 @@ def main() -> None:
             if mode == "unconfined":
                 os.environ[confinement.BWRAP_ENV] = ""
                 os.environ[confinement.NO_CGROUP_ENV] = "1"
-            cache: dict = {}
             t0 = time.perf_counter()
-            rec = run_one(method, ds, "known-k", 0, cache=cache, require_full=mode == "confined")
+            rec = run_one(method, ds, "known-k", 0, require_full=mode == "confined")
             times[mode].append(time.perf_counter() - t0)
             os.environ.pop(confinement.BWRAP_ENV, None)
             os.environ.pop(confinement.NO_CGROUP_ENV, None)

@@ -19,7 +19,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from . import __version__
+from .version import __version__
 from .logs import LogError, LogReader, file_sha256
 from .logs.writer import FORMAT_VERSION, LogWriter, temporary_path
 from .spec import DatasetSpec

@@ -28,15 +28,10 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from .records import RecordError, iter_records, validate
-from .spec import SpecError, resolve, standard_names
+from .spec import SpecError, dataset_names, resolve
 from .statistics import format_rank, rank_column, t_interval
+from .worlds import WORLDS
 
-#: metrics an ok record must carry, per world
-REQUIRED_METRICS = {
-    "wall": ("ari", "ami", "nll_nats", "bits_gained"),
-    "objects": ("ari", "ami", "nll_nats", "bits_gained", "n_excluded"),
-    "retina": ("visual_field_accuracy", "env_predictability_bits", "nll_nats", "bits_gained"),
-}
 BASELINE_ORDER = ("spectral", "markov", "modularity")
 #: datasets of the headline table: the paper's three worlds, the noise control, the challenges
 HEADLINE = ("wall", "objects", "retina", "retina-noise", "wall-lowdata", "wall-unknown-k",
@@ -95,7 +90,7 @@ def load_records(results: Path, variants: bool = False,
     out = []
     specs: dict[str, Any] = {}
     seen_hash: dict[tuple, tuple[str, Path]] = {}
-    standard = set(standard_names())
+    standard = set(dataset_names())
     ring = None
     try:
         items = list(iter_records(results))
@@ -134,12 +129,12 @@ def load_records(results: Path, variants: bool = False,
             if first[0] != d.get("content_sha256"):
                 raise LeaderboardError(f"{path}: dataset content hash differs from {first[1]}")
         if rec["status"] == "ok":
-            world = spec.world
-            missing = [m for m in REQUIRED_METRICS[world] if m not in rec["metrics"]]
+            world = WORLDS[spec.world]
+            missing = [m for m in world.required_metrics if m not in rec["metrics"]]
             if missing:
                 raise LeaderboardError(f"{path}: record lacks metric {missing[0]!r}")
-            if world != "retina" and rec["metrics"]["ari"] is None:
-                raise LeaderboardError(f"{path}: record lacks metric 'ari'")
+            if rec["metrics"][world.headline] is None:
+                raise LeaderboardError(f"{path}: record lacks metric {world.headline!r}")
         out.append((path, rec))
     return out
 
@@ -177,8 +172,8 @@ def _iv(vals, digits=DIGITS, signed=False) -> str:
 
 
 def _primary(world: str) -> str:
-    """The score a table is ranked by (higher is better)."""
-    return "visual_field_accuracy" if world == "retina" else "ari"
+    """The score a table is ranked by (higher is better): its world's headline metric."""
+    return WORLDS[world].headline
 
 
 #: what a row says about where its records come from
@@ -348,19 +343,25 @@ class Section:
         return res is not None and res.best_group
 
 
+def _metric_cell(row: Row, key: str) -> str:
+    """A table cell of a world's ``table_metrics``: ``"min:NAME"`` is the lowest seed's value,
+    any other name the mean and 95 % interval over seeds."""
+    if key.startswith("min:"):
+        vals = [v for v in row.metric(key[4:]) if v is not None]
+        return _f(min(vals) if vals else None)
+    return _iv(row.metric(key))
+
+
 def section_table(name: str, track: str, recs: list[dict],
                   verified: Callable[[dict], bool] = _never,
                   section: Section | None = None) -> tuple[list[str], list[Row]]:
     """The markdown lines of one section and its ranked rows (best first)."""
     sec = section or Section(name, track, recs, verified)
-    world = sec.world
-    if world == "retina":
-        head = ["rank", "method", "VF accuracy", "p vs best (Holm)",
-                "leftover predictability (bits)", "NLL (nats)", "bits gained", "fit (s)",
-                "peak MiB", "seeds", "smcbench", "date"]
-    else:
-        head = ["rank", "method", "ARI", "p vs best (Holm)", "ARI min", "AMI", "NLL (nats)",
-                "bits gained", "fit (s)", "peak MiB", "seeds", "smcbench", "date"]
+    world = WORLDS[sec.world]
+    extra = world.table_metrics
+    head = (["rank", "method", world.headline_title, "p vs best (Holm)"]
+            + [title for title, _ in extra]
+            + ["NLL (nats)", "bits gained", "fit (s)", "peak MiB", "seeds", "smcbench", "date"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in sec.methods + sec.unranked + sec.refs:
         fit = [r["timing"].get("fit_s") for r in row.ok]
@@ -369,14 +370,9 @@ def section_table(name: str, track: str, recs: list[dict],
         date = md_cell(max(r.get("date", "") for r in row.recs))
         common = [_iv(row.metric("nll_nats")), _iv(row.metric("bits_gained"), signed=True),
                   _iv(fit, 1), _iv(mem, 0), row.seeds(), versions, date]
-        first = [sec.rank_cell(row), row.title()]
-        if world == "retina":
-            cells = first + [_iv(row.metric("visual_field_accuracy")), sec.p_cell(row),
-                             _iv(row.metric("env_predictability_bits"))] + common
-        else:
-            aris = [v for v in row.metric("ari") if v is not None]
-            cells = first + [_iv(aris), sec.p_cell(row), _f(min(aris) if aris else None),
-                             _iv(row.metric("ami"))] + common
+        head_vals = [v for v in row.metric(world.headline) if v is not None]
+        cells = ([sec.rank_cell(row), row.title(), _iv(head_vals), sec.p_cell(row)]
+                 + [_metric_cell(row, key) for _, key in extra] + common)
         lines.append("| " + " | ".join(cells) + " |")
     return lines, sec.methods
 

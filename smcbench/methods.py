@@ -236,12 +236,19 @@ def _package_dir() -> Path:
     return Path(__file__).resolve().parent
 
 
+#: subpackages that are not smcbench's scoring code: the methods (hashed as methods), the spec
+#: files and keys (data); a plain install copies baselines/ and datasets/ into the package, an
+#: editable one does not, and the scorer hash must be the same for both
+NOT_SCORER_PACKAGES = ("baselines", "specs", "keys")
+
+
 def scorer_files() -> list[Path]:
     """Every module of smcbench that can change a score: all but the front ends (the
     evaluator, the sandbox, the worlds, the toolkit, the logs reader included)."""
     pkg = _package_dir()
     return sorted(p for p in pkg.rglob("*.py")
                   if not (p.parent == pkg and p.name in PRESENTATION_MODULES)
+                  and p.relative_to(pkg).parts[0] not in NOT_SCORER_PACKAGES
                   and "__pycache__" not in p.parts)
 
 

@@ -2,8 +2,9 @@
 
 For a method that labels steps but does not answer queries itself, the evaluator estimates, on
 the train split, ``P(outcome | contingency, context)`` with add-alpha smoothing, and scores the
-test queries with it.  Each world says what a step's *context* and *outcome* are, from
-observations only:
+test queries with it.  This module is the world-free estimator; each world says, in its
+``implied_log_proba``, what a sample's *group*, *context* and *outcome* are, from observations
+only:
 
 * wall: context = the motor angle's bin, outcome = the distance reading's bin, so a query
   "what will I read at theta*?" is answered by the readings seen at that angle in the same
@@ -12,18 +13,14 @@ observations only:
   queries'), grouped by the contingency of the starting step; outcome = the index of the patch
   reached in the query alphabet (or "novel").  A query "what after moving by dM from here?" is
   answered by where small moves from the same contingency led: onto its own patches, or off it;
-* retina: the method's visual-field map replaces the partition (see :func:`retina_log_proba`).
+* retina: the method's visual-field map replaces the partition: the code of field b after
+  saccade q is predicted from the code, before it, of the field the map names as its source.
 
 The *marginal predictor* is the same model with a single contingency.
 """
 from __future__ import annotations
 
-from typing import Mapping
-
 import numpy as np
-
-#: motor bins of the wall's context
-WALL_MOTOR_BINS = 20
 
 
 def _keys_lookup(train_keys: np.ndarray, query_keys: np.ndarray) -> np.ndarray:
@@ -91,7 +88,10 @@ def heldout_alpha(train_group: np.ndarray, train_ctx: np.ndarray, train_outcome:
     return float(grid[int(np.argmax(total))])
 
 
-def _alpha(alpha: float | str, t_group, t_ctx, t_out, n_outcomes: int, info: dict | None) -> float:
+def choose_alpha(alpha: float | str, t_group: np.ndarray, t_ctx: np.ndarray, t_out: np.ndarray,
+                 n_outcomes: int, info: dict | None = None) -> float:
+    """``alpha`` as a number: itself, or (``"heldout"``) :func:`heldout_alpha` of these train
+    samples; the value used goes to ``info["alpha"]``."""
     value = heldout_alpha(t_group, t_ctx, t_out, n_outcomes) if alpha == HELDOUT else float(alpha)
     if info is not None:
         info["alpha"] = value
@@ -108,95 +108,11 @@ def pooled_distribution(train_group, train_ctx, train_outcome, query_group, quer
     return out
 
 
-def wall_features(world, motor: np.ndarray, sensor: np.ndarray | None = None):
-    """(context, outcome) of wall steps or targets: motor-angle bin and reading bin."""
-    edges = np.linspace(-world.theta_max, world.theta_max, WALL_MOTOR_BINS + 1)[1:-1]
-    ctx = np.searchsorted(edges, motor.reshape(-1)).astype(np.int64)
-    outcome = None if sensor is None else world.outcome_bin(sensor.reshape(-1))
-    return ctx, outcome
-
-
-def objects_outcome(alphabet: Mapping[str, np.ndarray], sensor: np.ndarray,
-                    tolerance: float = 0.0) -> np.ndarray:
-    """Index of each patch in the query alphabet, or len(alphabet) for a novel patch.
-
-    ``tolerance`` > 0 matches the nearest alphabet patch within that Euclidean distance (noisy
-    sensors); 0 means exact identity.
-    """
-    vocab = alphabet["outcomes"]
-    if tolerance <= 0 or len(vocab) == 0:
-        from .worlds.objects import _lookup
-        return _lookup(vocab, sensor)
-    from scipy.spatial import cKDTree
-    _, idx = cKDTree(vocab.astype(np.float64)).query(sensor.astype(np.float64),
-                                                     distance_upper_bound=tolerance)
-    return np.minimum(idx, len(vocab)).astype(np.int64)
-
-
-def implied_log_proba(world, train_obs, train_labels, test_labels, queries, answers,
-                      alpha: float | str, info: dict | None = None) -> np.ndarray:
-    """log P(true outcome) per query under the predictor implied by a partition.
-
-    ``alpha`` is the smoothing strength, or ``"heldout"`` to choose it for this partition on
-    held-out train samples (:func:`heldout_alpha`); the value used goes to ``info["alpha"]``.
-    """
-    q_group = np.asarray(test_labels)[queries.step]
-    if world.name == "wall":
-        t_ctx, t_out = wall_features(world, train_obs.motor, train_obs.sensor)
-        q_ctx, _ = wall_features(world, queries.target)
-        t_group = np.asarray(train_labels)
-    elif world.name == "objects":
-        i, j = train_obs.transitions()
-        small = np.abs(train_obs.command[j]).max(axis=1) <= world.query_max_step
-        i, j = i[small], j[small]
-        t_group = np.asarray(train_labels)[i]
-        t_out = objects_outcome(queries.alphabet, train_obs.sensor[j], world.outcome_tolerance)
-        t_ctx = np.zeros(len(i), np.int64)
-        q_ctx = np.zeros(len(queries), np.int64)
-    else:
-        raise ValueError(f"no partition-implied predictor for world {world.name!r}")
-    alpha = _alpha(alpha, t_group, t_ctx, t_out, queries.n_outcomes, info)
-    return pooled_log_proba(t_group, t_ctx, t_out, q_group, q_ctx, answers,
-                            queries.n_outcomes, alpha)
-
-
-def retina_log_proba(world, train_obs, test_obs, vf_map: np.ndarray, queries, answers,
-                     alpha: float | str, info: dict | None = None) -> np.ndarray:
-    """log P(true code) per query when predicting field b after saccade q from its source field.
-
-    With ``vf_map[q, b] = a``, the code of field b after saccade q is predicted from the code of
-    field a before it, with statistics P(code_b' | q, code_a) counted on train transitions;
-    where the map says -1, from P(code_b' | q) alone.  The marginal is the map of all -1.
-    """
-    codebook = queries.alphabet["codebook"]
-    pix = world.field_pixels()
-    k = world.n_codes
-
-    def codes(obs):
-        return world.encode(codebook, obs.sensor[:, pix].reshape(len(obs), len(pix), -1))
-
-    c_train, c_test = codes(train_obs), codes(test_obs)
-    i, j = train_obs.transitions()
-    sacc = _saccade_index(world, train_obs.command[j])
-    n_f = world.n_fields
-    q_sacc = queries.target[:, 0].astype(np.int64)
-    q_field = queries.target[:, 1].astype(np.int64)
-    src = np.asarray(vf_map)[q_sacc, q_field]
-    q_src_code = np.where(src >= 0, c_test[queries.step, np.maximum(src, 0)], k)  # k = "no source"
-    # train samples: for every transition and every field b, the source code per the map
-    b = np.tile(np.arange(n_f), len(i))
-    s = np.repeat(sacc, n_f)
-    a = np.asarray(vf_map)[s, b]
-    t_src_code = np.where(a >= 0, c_train[np.repeat(i, n_f), np.maximum(a, 0)], k)
-    t_out = c_train[np.repeat(j, n_f), b]
-    group = s * n_f + b
-    # samples are transition-major; contiguous folds then hold whole stretches of scenes
-    alpha = _alpha(alpha, group, t_src_code, t_out, k, info)
-    return pooled_log_proba(group, t_src_code, t_out, q_sacc * n_f + q_field, q_src_code, answers,
-                            k, alpha)
-
-
-def _saccade_index(world, command: np.ndarray) -> np.ndarray:
-    """Index of each command in the world's saccade set."""
-    match = np.all(command[:, None, :] == world.commands[None, :, :], axis=2)
-    return match.argmax(axis=1).astype(np.int64)
+def implied_log_proba(train_group: np.ndarray, train_ctx: np.ndarray, train_outcome: np.ndarray,
+                      query_group: np.ndarray, query_ctx: np.ndarray, answers: np.ndarray,
+                      n_outcomes: int, alpha: float | str, info: dict | None = None) -> np.ndarray:
+    """log P(true outcome) per query of the pooled predictor, its alpha chosen by
+    :func:`choose_alpha` on the train samples (what every world's implied predictor ends in)."""
+    value = choose_alpha(alpha, train_group, train_ctx, train_outcome, n_outcomes, info)
+    return pooled_log_proba(train_group, train_ctx, train_outcome, query_group, query_ctx,
+                            answers, n_outcomes, value)

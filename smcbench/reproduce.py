@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Callable
 
 from . import executors as ex
+from .evaluation import tasks as tk
 from .evaluate import REFERENCES, TRACKS
 from .leaderboard import write_leaderboard
 from .methods import MethodSpec
@@ -27,18 +28,11 @@ from .evaluation.confinement import protect_self, remove_stale_cgroups
 from .generate import remove_stale_temporaries
 from .records import RecordError, read_record, record_path, validate, write_record
 from .spec import DatasetSpec, resolve, standard_names
+from .worlds import WORLDS
 
 BASELINES = ("spectral", "markov", "modularity")
 SEEDS = (0, 1, 2, 3, 4)
 
-#: the standard datasets shrunk for ``--quick`` (CI): same worlds, tiny sizes
-QUICK = {
-    "wall": {"train_steps": 24000, "test_steps": 8000, "episode_steps": 4000, "n_queries": 2000,
-             "n_walls": 5, "p_env": 0.002},
-    "objects": {"grid": 36, "object_size": 10, "min_gap": 2, "train_scenes": 25, "test_scenes": 6,
-                "p_background": 0.3, "n_queries": 1000},
-    "retina": {"train_scenes": 60, "test_scenes": 40, "n_queries": 500},
-}
 
 
 @dataclass(frozen=True)
@@ -55,8 +49,8 @@ class Task:
 def _quick_specs() -> list[DatasetSpec]:
     out = []
     for name in ("wall", "objects", "retina", "retina-noise", "wall-sweep-0.1", "wall-sweep-1"):
-        world = resolve(name).world
-        over = dict(QUICK[world])
+        # the standard datasets shrunk for --quick (CI): same worlds, each world's tiny sizes
+        over = dict(WORLDS[resolve(name).world].quick_overrides)
         if name.startswith("wall-sweep-"):
             over["p_env"] = resolve(name).params["p_env"]
         out.append(resolve(name, over))
@@ -110,19 +104,19 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
     specs = _quick_specs() if quick else [resolve(n) for n in standard_names()]
     seeds = seeds if seeds is not None else ((0,) if quick else SEEDS)
     all_methods = [MethodSpec(m) for m in (*REFERENCES, *methods)]
-    codes = {m.name: ex.method_code_hash(m.name) for m in all_methods}
+    codes = {m.name: tk.method_code_hash(m.name) for m in all_methods}
     where = ex.executor_label(pool)
     # 1. data: generate (or find) and check every instance, where the runs will use it
     content: dict[tuple[str, int], str] = {}
     instances = [(spec, seed) for spec in specs for seed in seeds]
     unprepared = 0
     t0 = time.perf_counter()
-    for i, info, exc in ex.completed(pool, ex.prepare_instance,
-                                     [ex.instance_task(s, seed) for s, seed in instances]):
+    for i, info, exc in ex.completed(pool, tk.prepare_instance,
+                                     [tk.instance_task(s, seed) for s, seed in instances]):
         spec, seed = instances[i]
         if exc is not None:
             unprepared += 1
-            say(f"[reproduce] error: {spec.name} s{seed}: {ex.one_line(exc)}")
+            say(f"[reproduce] error: {spec.name} s{seed}: {tk.one_line(exc)}")
             continue
         content[(spec.name, seed)] = info["content_sha256"]
         if info["pinned"] and info["pinned"] != info["content_sha256"]:
@@ -154,17 +148,17 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
     for folder in [Path(results), *Path(results).iterdir()]:
         if folder.is_dir():
             remove_stale_temporaries(folder)      # left by a reproduce that was killed
-    described = [ex.run_description(t.method, t.spec, t.seed, [t.track],
+    described = [tk.run_description(t.method, t.spec, t.seed, [t.track],
                                     code_sha256=codes[t.method.name],
                                     content_sha256=content[(t.spec.name, t.seed)], command=cmd)
                  for t in tasks]
     failed = skipped
     done = 0
     t0 = time.perf_counter()
-    for i, recs, exc in ex.completed(pool, ex.run_task, described):
+    for i, recs, exc in ex.completed(pool, tk.run_task, described):
         task = tasks[i]
         if exc is not None:
-            recs = ex.failure_records(described[i], ex.one_line(exc))
+            recs = tk.failure_records(described[i], tk.one_line(exc))
         for rec in recs:
             write_record(results, rec)
             done += 1

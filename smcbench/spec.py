@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import os
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -87,8 +88,25 @@ def spec_dir() -> Path:
     return Path(str(resources.files("smcbench.specs")))
 
 
+#: more folders of spec files, searched after the standard ones (``os.pathsep``-separated), for
+#: datasets of one's own (for example of a world registered by another package)
+SPEC_PATH_ENV = "SMCBENCH_SPEC_PATH"
+
+
 def standard_names() -> list[str]:
+    """The standard datasets: the spec files shipped with smcbench."""
     return sorted(p.stem for p in spec_dir().glob("*.json"))
+
+
+def dataset_names() -> list[str]:
+    """Every dataset a name resolves to: the standard ones and those on :data:`SPEC_PATH_ENV`."""
+    return sorted({p.stem for f in spec_folders() for p in f.glob("*.json")})
+
+
+def spec_folders() -> list[Path]:
+    """Where a dataset name is looked up: the standard specs, then :data:`SPEC_PATH_ENV`'s."""
+    extra = [Path(p) for p in os.environ.get(SPEC_PATH_ENV, "").split(os.pathsep) if p.strip()]
+    return [spec_dir(), *extra]
 
 
 def read_spec_file(path: Path) -> dict[str, Any]:
@@ -131,11 +149,12 @@ def resolve(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None
     if path.suffix == ".json" and path.exists():
         raw = read_spec_file(path)
     else:
-        candidate = spec_dir() / f"{name_or_path}.json"
-        if not candidate.exists():
+        found = [f / f"{name_or_path}.json" for f in spec_folders()
+                 if "/" not in str(name_or_path) and (f / f"{name_or_path}.json").is_file()]
+        if not found:
             raise SpecError(f"unknown dataset {str(name_or_path)!r} "
                             f"(standard: {', '.join(standard_names())})")
-        raw = read_spec_file(candidate)
+        raw = read_spec_file(found[0])
     overrides = dict(overrides or {})
     params = copy.deepcopy(raw["params"])
     evaluation = dict(EVALUATION_DEFAULTS, **raw.get("evaluation", {}))

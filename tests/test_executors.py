@@ -15,7 +15,9 @@ import pytest
 
 from smcbench.evaluation import confinement
 
+from smcbench import cluster as dask_cluster
 from smcbench import executors as ex
+from smcbench.evaluation import tasks as tk
 from smcbench.evaluate import TRACKS, evaluate
 from smcbench.generate import verify
 from smcbench.methods import MethodSpec
@@ -116,9 +118,9 @@ def test_reproduce_on_a_dask_cluster_writes_the_same_records_and_leaderboard(clu
 
 def test_two_workers_generating_one_instance_at_once_agree(tmp_path, monkeypatch):
     monkeypatch.setenv("SMCBENCH_DATA", str(tmp_path))
-    task = ex.instance_task(resolve("wall", SMALL["wall"]), 3)
+    task = tk.instance_task(resolve("wall", SMALL["wall"]), 3)
     with ProcessPoolExecutor(2, mp_context=get_context("spawn")) as pool:
-        infos = list(pool.map(ex.prepare_instance, [task, task]))
+        infos = list(pool.map(tk.prepare_instance, [task, task]))
     assert infos[0]["content_sha256"] == infos[1]["content_sha256"]
     (folder,) = list(tmp_path.iterdir())
     assert verify(folder)["content_sha256"] == infos[0]["content_sha256"]
@@ -127,30 +129,30 @@ def test_two_workers_generating_one_instance_at_once_agree(tmp_path, monkeypatch
 
 def _task(method="@truth", **kw):
     spec = resolve("wall", SMALL["wall"])
-    info = ex.prepare_instance(ex.instance_task(spec, 0))
+    info = tk.prepare_instance(tk.instance_task(spec, 0))
     args = dict(content_sha256=info["content_sha256"], command="test", limits=FAST)
     args.update(kw)
     if "code_sha256" not in args:
-        args["code_sha256"] = ex.method_code_hash(method)
-    return ex.run_description(MethodSpec(method), spec, 0, ["known-k"], **args)
+        args["code_sha256"] = tk.method_code_hash(method)
+    return tk.run_description(MethodSpec(method), spec, 0, ["known-k"], **args)
 
 
 def test_a_worker_refuses_other_data_or_other_code():
     with pytest.raises(ex.TaskError, match=r"on .*: dataset 'wall' seed 0 has content .* "
                                            r"the submitter expects 0000000000000000"):
-        ex.run_task(_task(content_sha256="0" * 64))
+        tk.run_task(_task(content_sha256="0" * 64))
     with pytest.raises(ex.TaskError, match=r"method '@truth' has code hash .* submitter's is 1111"):
-        ex.run_task(_task(code_sha256="1" * 64))
+        tk.run_task(_task(code_sha256="1" * 64))
     with pytest.raises(ex.TaskError, match="importable on every worker"):
-        ex.run_task(_task(method="nope.py:Nothing", code_sha256=None))
+        tk.run_task(_task(method="nope.py:Nothing", code_sha256=None))
 
 
 def test_a_task_that_did_not_come_back_has_an_error_record(tmp_path):
     task = _task(content_sha256="0" * 64)
     try:
-        ex.run_task(task)
+        tk.run_task(task)
     except ex.TaskError as exc:
-        (rec,) = ex.failure_records(task, ex.one_line(exc))
+        (rec,) = tk.failure_records(task, tk.one_line(exc))
     rec = read_record(write_record(tmp_path, rec))
     assert rec["status"] == "error" and rec["error"]["stage"] == "worker"
     assert "has content" in rec["error"]["message"] and "\n" not in rec["error"]["message"]
@@ -160,7 +162,7 @@ def test_a_task_that_did_not_come_back_has_an_error_record(tmp_path):
 def test_a_private_task_draws_its_own_seeds_and_runs_every_track_confined():
     task = _task(f"{BAD}:Good", private=True, content_sha256=None)
     task["tracks"] = ["known-k", "unknown-k"]
-    recs = ex.run_task(task)
+    recs = tk.run_task(task)
     assert [r["track"] for r in recs] == ["known-k", "unknown-k"]
     seeds = {(r["dataset"]["private_seed"], r["dataset"]["private_instance_seed"]) for r in recs}
     assert len(seeds) == 1 and None not in next(iter(seeds))      # one private instance
@@ -168,7 +170,7 @@ def test_a_private_task_draws_its_own_seeds_and_runs_every_track_confined():
     for r in recs:
         assert r["status"] == "ok", r["error"]
         assert not confinement.missing(r["isolation"])
-    again = ex.run_task(task)
+    again = tk.run_task(task)
     assert again[0]["dataset"]["private_seed"] != recs[0]["dataset"]["private_seed"]
 
 
@@ -201,7 +203,7 @@ def test_unreachable_scheduler_times_out_in_one_line(monkeypatch):
     with socket.socket() as s:                                 # a port nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    monkeypatch.setattr(ex, "CONNECT_TIMEOUT_S", 1.0)
+    monkeypatch.setattr(dask_cluster, "CONNECT_TIMEOUT_S", 1.0)
     t0 = time.perf_counter()
     with pytest.raises(ex.ExecutorError, match=rf"--scheduler tcp://127.0.0.1:{port}: no Dask "
                                                r"scheduler answered within 1 s$"):
@@ -226,7 +228,7 @@ def test_cli_executor_errors_are_one_line_and_help_documents_the_options():
 def test_task_descriptions_are_plain_json():
     task = _task()
     assert json.loads(json.dumps(task)) == task
-    assert ex.spec_from_task(task).to_json() == task["spec"]
+    assert tk.spec_from_task(task).to_json() == task["spec"]
 
 
 def test_a_private_instance_has_no_truth_until_every_track_has_run(monkeypatch):
@@ -240,6 +242,6 @@ def test_a_private_instance_has_no_truth_until_every_track_has_run(monkeypatch):
     monkeypatch.setattr(evaluate, "run_method", lambda *a, **k: events.append("run") or real_run(*a, **k))
     task = _task(f"{BAD}:Good", private=True, content_sha256=None)
     task["tracks"] = ["known-k", "unknown-k"]
-    recs = ex.run_task(task)
+    recs = tk.run_task(task)
     assert all(r["status"] == "ok" for r in recs)
     assert events == ["simulate", "run", "run", "simulate"]

@@ -6,7 +6,8 @@ import pytest
 
 from smcbench import metrics
 from smcbench.dataset import in_memory
-from smcbench.scoring import score
+from smcbench.evaluation.instance import Instance
+from smcbench.evaluation.scoring import score
 from smcbench.predictor import pooled_distribution, pooled_log_proba
 from smcbench.spec import resolve
 
@@ -67,9 +68,9 @@ def test_likelihood_rewards_the_right_partition(name, over, label):
     ds = in_memory(spec, 0)
     tr, te = ds.truth("train").steps[label], ds.truth("test").steps[label]
     nll = {}
-    cache: dict = {}
+    inst = Instance(ds)
     for key, (a, b) in _partitions(np.random.default_rng(0), tr, te, spec.make_world().n_contingencies).items():
-        nll[key] = score(ds, {"labels_train": a, "labels_test": b}, spec.evaluation["alpha"], cache)["nll_nats"]
+        nll[key] = score(inst, {"labels_train": a, "labels_test": b}, spec.evaluation["alpha"])["nll_nats"]
     assert nll["truth"] < nll["good"] < nll["random"], nll
     assert nll["one group"] > nll["truth"] and nll["singletons"] > nll["truth"], nll
 
@@ -79,9 +80,9 @@ def test_environment_predictability_vanishes_on_noise():
     for name in ("retina", "retina-noise"):
         spec = resolve(name, {"train_scenes": 60, "test_scenes": 40, "n_queries": 500})
         ds = in_memory(spec, 0)
-        m = score(ds, {"labels_train": np.zeros(len(ds.observations("train")), np.int64),
+        m = score(Instance(ds), {"labels_train": np.zeros(len(ds.observations("train")), np.int64),
                        "labels_test": np.zeros(len(ds.observations("test")), np.int64),
-                       "visual_field_map": ds.world.visual_field_map()}, 0.5, {})
+                       "visual_field_map": ds.world.visual_field_map()}, 0.5)
         vals[name] = m["env_predictability_bits"]
     assert vals["retina"] > 0.2 and vals["retina-noise"] < 0.05, vals
 
@@ -105,14 +106,14 @@ def test_heldout_alpha_removes_the_fixed_alpha_artefact_on_little_data():
     labels gain more than a bit over the marginal (thin counts = flatter predictions); alpha
     chosen per model on held-out train blocks leaves random labels near zero and the truth far
     above them."""
-    from smcbench.scoring import reference_outputs
+    from smcbench.evaluation.references import reference_outputs
     spec = resolve("wall-lowdata", {"test_steps": 20_000, "n_queries": 4000})
     ds = in_memory(spec, 0)
     fixed, tuned = {}, {}
     for ref in ("@truth", "@chance"):
-        out = reference_outputs(ref, ds, 0)
-        fixed[ref] = score(ds, out, 0.5, {})["bits_gained"]
-        tuned[ref] = score(ds, out, "heldout", {})
+        out = reference_outputs(ref, Instance(ds), 0)
+        fixed[ref] = score(Instance(ds), out, 0.5)["bits_gained"]
+        tuned[ref] = score(Instance(ds), out, "heldout")
     assert fixed["@chance"] > 0.8, fixed                      # the artefact, as it was
     assert abs(tuned["@chance"]["bits_gained"]) < 0.3, tuned
     assert tuned["@truth"]["bits_gained"] > tuned["@chance"]["bits_gained"] + 1.0, tuned

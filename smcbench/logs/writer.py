@@ -18,7 +18,7 @@ from typing import Mapping
 import numpy as np
 from mcap.writer import CompressionType, IndexType, Writer
 
-from .. import __version__
+from ..version import __version__
 from .wire import Column, WireError, columns_of, columns_to_json, encode, schema
 
 PROFILE = "smcbench"

@@ -11,6 +11,11 @@ seeded steps, each a pure function of its inputs:
 3. ``queries(setup, train, test, rng)`` draws counterfactual prediction queries on the test
    split and answers them with the simulator (inputs are observable, answers are truth).
 
+A world also owns everything about it that the evaluator, the leaderboard and the figures need
+(the second half of :class:`World`): which truth labels are scored and which steps are excluded,
+how a method's partition implies a prediction for its queries, the structure-free outputs of the
+reference rows, its headline metric.  Nothing outside ``worlds/`` asks a world for its name.
+
 Worlds know nothing about files: they return plain arrays in a :class:`Rollout`.
 """
 from __future__ import annotations
@@ -71,6 +76,20 @@ class QuerySet:
 
     inputs: dict[str, np.ndarray]
     answers: dict[str, np.ndarray]
+
+
+@dataclass(frozen=True)
+class ScoredSteps:
+    """Which test steps contingency recovery is scored on, and their truth labels.
+
+    ``mask`` and ``labels`` are None for a world without per-step truth (its contingencies are
+    scored another way, see :meth:`World.extra_metrics`); ``excluded`` counts the steps that
+    belong to no single contingency and are left out.
+    """
+
+    mask: np.ndarray | None
+    labels: np.ndarray | None
+    excluded: int = 0
 
 
 class World:
@@ -146,6 +165,92 @@ class World:
     def validate(self) -> None:
         """Raise ValueError naming the parameter if the combination is impossible."""
 
+    # == what the evaluator, the leaderboard and the figures ask of a world ====================
+    #: the score a leaderboard table of this world is ranked by (higher is better), its range
+    headline: ClassVar[str] = "ari"
+    headline_range: ClassVar[tuple[float, float]] = (-1.0, 1.0)
+    #: the headline's column title, and the world's further columns of a leaderboard table:
+    #: (title, metric); ``"min:NAME"`` shows the lowest seed's value of metric NAME
+    headline_title: ClassVar[str] = "ARI"
+    table_metrics: ClassVar[tuple[tuple[str, str], ...]] = (("ARI min", "min:ari"), ("AMI", "ami"))
+    #: the metrics every successful record of this world carries
+    required_metrics: ClassVar[tuple[str, ...]] = ("ari", "ami", "nll_nats", "bits_gained")
+    #: what a method's labels (or map) are called in a record's ``predictor`` field
+    implied_by: ClassVar[str] = "the labels"
+    #: what :meth:`split_size` counts, for tables of datasets
+    size_unit: ClassVar[str] = "episodes"
+    #: parameters of the tiny version of this world's datasets (``reproduce --quick``, CI)
+    quick_overrides: ClassVar[dict[str, Any]] = {}
+    #: the colour-bar label of a fitted method's transition matrix in figures
+    transition_label: ClassVar[str] = "$T_{pq}$ (log scale)"
+
+    @property
+    def map_shape(self) -> tuple[int, int] | None:
+        """Shape of the visual-field map a method must return, or None if it returns none."""
+        return None
+
+    def scored_steps(self, test_truth: Mapping[str, np.ndarray]) -> ScoredSteps:
+        """Default: every test step, against :attr:`truth_label` (none without one)."""
+        if not self.truth_label:
+            return ScoredSteps(None, None, 0)
+        labels = np.asarray(test_truth[self.truth_label])
+        return ScoredSteps(np.ones(len(labels), bool), labels, 0)
+
+    def evaluator_view(self, train, test, setup_truth: Mapping[str, np.ndarray]):
+        """The observations as the evaluator's predictors read them (default: as given).
+
+        A world whose agent reads its sensor in a hidden order (retina ``permute_fields``)
+        restores the simulator's order here, so outcomes are scored in the world's own terms.
+        """
+        return train, test
+
+    def implied_log_proba(self, train, test, outputs: Mapping[str, np.ndarray], queries,
+                          answers: np.ndarray, alpha: float | str,
+                          info: dict | None = None) -> np.ndarray:  # pragma: no cover - abstract
+        """log P(true outcome) per query under the predictor a method's outputs imply.
+
+        Outcome statistics pooled per contingency on ``train`` (see :mod:`smcbench.predictor`);
+        ``alpha`` is a smoothing strength or ``"heldout"``, the value used goes to
+        ``info["alpha"]``.  The *marginal predictor* is this with :meth:`structure_free_outputs`.
+        """
+        raise NotImplementedError(f"world {self.name!r} implies no predictor")
+
+    def structure_free_outputs(self, n_train: int, n_test: int) -> dict[str, np.ndarray]:
+        """Outputs that say nothing: one contingency (the ``@marginal`` row, the marginal)."""
+        out = {"labels_train": np.zeros(n_train, np.int64), "labels_test": np.zeros(n_test, np.int64)}
+        if self.map_shape is not None:
+            out["visual_field_map"] = np.full(self.map_shape, -1, np.int64)
+        return out
+
+    def truth_outputs(self, train_truth: Mapping[str, np.ndarray],
+                      test_truth: Mapping[str, np.ndarray], n_train: int,
+                      n_test: int) -> dict[str, np.ndarray]:
+        """The hidden truth in a method's output format (the ``@truth`` row)."""
+        if not self.truth_label:
+            return self.structure_free_outputs(n_train, n_test)
+        return {"labels_train": np.asarray(train_truth[self.truth_label], np.int64),
+                "labels_test": np.asarray(test_truth[self.truth_label], np.int64)}
+
+    def chance_outputs(self, rng: np.random.Generator, n_train: int,
+                       n_test: int) -> dict[str, np.ndarray]:
+        """Uniformly random outputs of the known number of contingencies (the ``@chance`` row)."""
+        k = self.n_contingencies
+        out = {"labels_train": rng.integers(0, k, n_train), "labels_test": rng.integers(0, k, n_test)}
+        if self.map_shape is not None:
+            out["visual_field_map"] = rng.integers(-1, self.map_shape[1], self.map_shape)
+        return out
+
+    def oracle_outputs(self, train, test, train_truth: Mapping[str, np.ndarray],
+                       seed: int) -> dict[str, np.ndarray]:  # pragma: no cover - abstract
+        """The ``@oracle`` row: the best partition of the baselines' discretisation, chosen with
+        the truth (each state takes the majority truth label of its train steps)."""
+        raise NotImplementedError(f"world {self.name!r} has no oracle")
+
+    def extra_metrics(self, train, test, queries, outputs: Mapping[str, np.ndarray]
+                      ) -> dict[str, Any]:
+        """Metrics of this world beyond ARI/AMI and prediction (default: none)."""
+        return {}
+
 
 def _plain(value: Any) -> Any:
     if isinstance(value, tuple):
@@ -191,3 +296,16 @@ def _coerce(key: str, value: Any, default: Any, world: str) -> Any:
     else:
         return value
     raise TypeError(f"parameter {key!r} of world {world!r} expects {kind.__name__}, got {value!r}")
+
+
+def majority_outputs(train_states: np.ndarray, test_states: np.ndarray, train_label: np.ndarray,
+                     n_states: int) -> dict[str, np.ndarray]:
+    """Each discrete state takes the majority truth label of its train steps (ties: the lowest
+    label); a step in no state (-1), or a state never seen in train, gets label 0."""
+    ok = (train_states >= 0) & (train_label >= 0)
+    k = int(train_label.max()) + 1
+    votes = np.bincount(train_states[ok] * k + train_label[ok],
+                        minlength=n_states * k).reshape(n_states, k)
+    best = votes.argmax(axis=1)
+    return {name: np.where(s >= 0, best[np.maximum(s, 0)], 0).astype(np.int64)
+            for name, s in (("labels_train", train_states), ("labels_test", test_states))}

@@ -15,7 +15,8 @@ from typing import Any, ClassVar, Mapping
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-from .base import QuerySet, Rollout, World
+from ..predictor import implied_log_proba
+from .base import QuerySet, Rollout, ScoredSteps, World, majority_outputs
 from .policies import LocalWalk, Tour
 
 
@@ -25,6 +26,14 @@ class Objects(World):
 
     name: ClassVar[str] = "objects"
     truth_label: ClassVar[str] = "patch"
+    required_metrics: ClassVar[tuple[str, ...]] = ("ari", "ami", "nll_nats", "bits_gained",
+                                                   "n_excluded")
+    size_unit: ClassVar[str] = "scenes"
+    quick_overrides: ClassVar[dict[str, Any]] = {
+        "grid": 36, "object_size": 10, "min_gap": 2, "train_scenes": 25, "test_scenes": 6,
+        "p_background": 0.3, "n_queries": 1000}
+    transition_label: ClassVar[str] = ("recurrence frequency of transition $p \\to q$ over "
+                                       "scenes (log scale)")
 
     grid: int = 64
     n_objects: int = 3
@@ -241,6 +250,63 @@ class Objects(World):
     @property
     def n_contingencies(self) -> int:
         return self.n_objects + 1
+
+
+    # -- evaluation ----------------------------------------------------------------------------
+    def scored_steps(self, test_truth: Mapping[str, np.ndarray]) -> ScoredSteps:
+        """The steps whose whole patch lies on one object or on the background; a patch
+        straddling an edge belongs to no single contingency (label -1) and is excluded."""
+        lab = np.asarray(test_truth[self.truth_label])
+        mask = lab >= 0
+        return ScoredSteps(mask, lab[mask], int((~mask).sum()))
+
+    def implied_log_proba(self, train, test, outputs: Mapping[str, np.ndarray], queries,
+                          answers: np.ndarray, alpha: float | str,
+                          info: dict | None = None) -> np.ndarray:
+        """"What after moving by dM from here?" from where the observed small train moves (no
+        larger than the queries') from the same contingency led: onto its patches, or off it."""
+        i, j = train.transitions()
+        small = np.abs(train.command[j]).max(axis=1) <= self.query_max_step
+        i, j = i[small], j[small]
+        return implied_log_proba(
+            np.asarray(outputs["labels_train"])[i], np.zeros(len(i), np.int64),
+            outcome_index(queries.alphabet["outcomes"], train.sensor[j], self.outcome_tolerance),
+            np.asarray(outputs["labels_test"])[queries.step], np.zeros(len(queries), np.int64),
+            answers, queries.n_outcomes, alpha, info)
+
+    def oracle_outputs(self, train, test, train_truth: Mapping[str, np.ndarray],
+                       seed: int) -> dict[str, np.ndarray]:
+        """Majority truth label of each patch seen in the train split (matched exactly or, with
+        a noisy sensor, to the nearest train reading within ``outcome_tolerance``)."""
+        ref = train.sensor
+        states = [nearest_state(ref, o.sensor, self.outcome_tolerance) for o in (train, test)]
+        return majority_outputs(*states, np.asarray(train_truth[self.truth_label]), len(ref))
+
+
+def outcome_index(vocab: np.ndarray, sensor: np.ndarray, tolerance: float = 0.0) -> np.ndarray:
+    """Index of each reading's patch in the query alphabet ``vocab``, or ``len(vocab)`` (novel).
+
+    ``tolerance`` > 0 matches the nearest alphabet patch within that Euclidean distance (noisy
+    sensors); 0 means exact identity.
+    """
+    if tolerance <= 0 or len(vocab) == 0:
+        return _lookup(vocab, sensor)
+    from scipy.spatial import cKDTree
+    _, idx = cKDTree(vocab.astype(np.float64)).query(sensor.astype(np.float64),
+                                                     distance_upper_bound=tolerance)
+    return np.minimum(idx, len(vocab)).astype(np.int64)
+
+
+def nearest_state(reference: np.ndarray, sensor: np.ndarray, tolerance: float) -> np.ndarray:
+    """The discrete state of each reading among the ``reference`` patches (exact identity, or
+    the nearest reference row within ``tolerance``), else -1."""
+    if tolerance <= 0:
+        from ..graph import PatchStates
+        return PatchStates().fit(reference).transform(sensor)
+    from scipy.spatial import cKDTree
+    dist, idx = cKDTree(reference.astype(np.float64)).query(sensor.astype(np.float64),
+                                                            distance_upper_bound=tolerance)
+    return np.where(np.isfinite(dist), idx, -1).astype(np.int64)
 
 
 def _rows_as_void(a: np.ndarray) -> np.ndarray:

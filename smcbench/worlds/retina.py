@@ -12,7 +12,9 @@ from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
-from .base import QuerySet, Rollout, World
+from .. import metrics
+from ..predictor import implied_log_proba
+from .base import QuerySet, Rollout, ScoredSteps, World
 from .policies import Saccades
 
 #: The 8 saccade directions (dx, dy), image coordinates (y grows downwards): N, NE, E, SE, S, SW, W, NW.
@@ -26,6 +28,18 @@ class Retina(World):
 
     name: ClassVar[str] = "retina"
     truth_label: ClassVar[str] = ""
+    headline: ClassVar[str] = "visual_field_accuracy"
+    headline_range: ClassVar[tuple[float, float]] = (0.0, 1.0)
+    headline_title: ClassVar[str] = "VF accuracy"
+    table_metrics: ClassVar[tuple[tuple[str, str], ...]] = (
+        ("leftover predictability (bits)", "env_predictability_bits"),)
+    required_metrics: ClassVar[tuple[str, ...]] = ("visual_field_accuracy",
+                                                   "env_predictability_bits", "nll_nats",
+                                                   "bits_gained")
+    implied_by: ClassVar[str] = "the visual-field map"
+    size_unit: ClassVar[str] = "scenes"
+    quick_overrides: ClassVar[dict[str, Any]] = {"train_scenes": 60, "test_scenes": 40,
+                                                 "n_queries": 500}
 
     scene_size: int = 64
     camera: int = 10
@@ -261,3 +275,104 @@ class Retina(World):
     @property
     def n_contingencies(self) -> int:
         return self.n_fields
+
+    # -- evaluation ----------------------------------------------------------------------------
+    @property
+    def map_shape(self) -> tuple[int, int]:
+        return (len(self.commands), self.n_fields)
+
+    def scored_steps(self, test_truth: Mapping[str, np.ndarray]) -> ScoredSteps:
+        """No per-step truth: the contingencies are the saccades' shifts, scored as the map."""
+        return ScoredSteps(None, None, 0)
+
+    def evaluator_view(self, train, test, setup_truth: Mapping[str, np.ndarray]):
+        """Each field's pixels in the camera's own order.
+
+        The prediction outcomes are codes of the fields' contents; a naive agent that reads its
+        pixels permuted (``permute_fields``) is scored on the same outcomes, so the implied
+        predictor and the leftover predictability read the fields in camera order (from the
+        hidden permutation).  The method itself only ever sees its own order.
+        """
+        if not self.permute_fields:
+            return train, test
+        perm = setup_truth["field_permutation"]
+        return tuple(type(o)(o.t, o.episode, o.motor, o.command, self.unpermute(o.sensor, perm),
+                             o.description) for o in (train, test))
+
+    def saccade_index(self, command: np.ndarray) -> np.ndarray:
+        """Index of each command in the saccade set."""
+        match = np.all(command[:, None, :] == self.commands[None, :, :], axis=2)
+        return match.argmax(axis=1).astype(np.int64)
+
+    def field_codes(self, codebook: np.ndarray, sensor: np.ndarray) -> np.ndarray:
+        """(n_steps, n_fields) code of every field of every image (camera order)."""
+        pix = self.field_pixels()
+        return self.encode(codebook, sensor[:, pix].reshape(len(sensor), len(pix), -1))
+
+    def implied_log_proba(self, train, test, outputs: Mapping[str, np.ndarray], queries,
+                          answers: np.ndarray, alpha: float | str,
+                          info: dict | None = None) -> np.ndarray:
+        """"After saccade q, what code will field b hold?" from its source field's code.
+
+        With ``map[q, b] = a``, the code of field b after saccade q is predicted from the code of
+        field a before it, with statistics P(code_b' | q, code_a) counted on train transitions;
+        where the map says -1 (or no map is given), from P(code_b' | q) alone.
+        """
+        vf_map = outputs.get("visual_field_map")
+        vf_map = np.full(self.map_shape, -1) if vf_map is None else np.asarray(vf_map)
+        codebook = queries.alphabet["codebook"]
+        k, n_f = self.n_codes, self.n_fields
+        c_train, c_test = self.field_codes(codebook, train.sensor), self.field_codes(codebook, test.sensor)
+        i, j = train.transitions()
+        sacc = self.saccade_index(train.command[j])
+        q_sacc = queries.target[:, 0].astype(np.int64)
+        q_field = queries.target[:, 1].astype(np.int64)
+        src = vf_map[q_sacc, q_field]
+        q_src_code = np.where(src >= 0, c_test[queries.step, np.maximum(src, 0)], k)  # k: no source
+        # train samples: for every transition and every field b, the source code per the map;
+        # transition-major, so contiguous held-out folds hold whole stretches of scenes
+        b = np.tile(np.arange(n_f), len(i))
+        s = np.repeat(sacc, n_f)
+        a = vf_map[s, b]
+        t_src_code = np.where(a >= 0, c_train[np.repeat(i, n_f), np.maximum(a, 0)], k)
+        t_out = c_train[np.repeat(j, n_f), b]
+        return implied_log_proba(s * n_f + b, t_src_code, t_out, q_sacc * n_f + q_field,
+                                 q_src_code, answers, k, alpha, info)
+
+    def truth_outputs(self, train_truth: Mapping[str, np.ndarray],
+                      test_truth: Mapping[str, np.ndarray], n_train: int,
+                      n_test: int) -> dict[str, np.ndarray]:
+        return dict(self.structure_free_outputs(n_train, n_test),
+                    visual_field_map=self.visual_field_map())
+
+    def oracle_outputs(self, train, test, train_truth: Mapping[str, np.ndarray],
+                       seed: int) -> dict[str, np.ndarray]:
+        """The analytic map: no discretisation to choose a partition of."""
+        return self.truth_outputs(train_truth, {}, len(train), len(test))
+
+    def extra_metrics(self, train, test, queries, outputs: Mapping[str, np.ndarray]
+                      ) -> dict[str, Any]:
+        """Visual-field map accuracy, and the environment-induced predictability it leaves."""
+        vf = outputs.get("visual_field_map")
+        true_map = self.visual_field_map()
+        return {"visual_field_accuracy": None if vf is None else metrics.map_accuracy(vf, true_map),
+                "env_predictability_bits": self.environment_predictability(
+                    test, queries.alphabet["codebook"], true_map if vf is None else vf)}
+
+    def environment_predictability(self, obs, codebook: np.ndarray, vf_map: np.ndarray) -> float:
+        """Mean bias-corrected MI (bits) of field pairs (a before, b after) not linked by the
+        map; it must vanish on white noise."""
+        codes = self.field_codes(codebook, obs.sensor)
+        i, j = obs.transitions()
+        sacc = self.saccade_index(obs.command[j])
+        k = len(codebook)
+        values = []
+        for q in range(len(self.commands)):       # 8 x 16 pairs: a small fixed loop
+            sel = sacc == q
+            for a in range(self.n_fields):
+                for b in range(self.n_fields):
+                    if vf_map[q, b] == a:
+                        continue
+                    values.append(metrics.mutual_information_bits(codes[i[sel], a],
+                                                                  codes[j[sel], b], k))
+        return float(np.mean(values)) if values else 0.0

@@ -12,7 +12,8 @@ from typing import Any, ClassVar, Iterator, Mapping
 
 import numpy as np
 
-from .base import QuerySet, Rollout, World
+from ..predictor import implied_log_proba
+from .base import QuerySet, Rollout, World, majority_outputs
 from .policies import Babbling
 
 
@@ -23,6 +24,15 @@ class Wall(World):
     name: ClassVar[str] = "wall"
     truth_label: ClassVar[str] = "wall"
     query_needs: ClassVar[dict[str, tuple[str, ...]] | None] = {"test": ("truth.wall",)}
+    size_unit: ClassVar[str] = "steps"
+    quick_overrides: ClassVar[dict[str, Any]] = {
+        "train_steps": 24000, "test_steps": 8000, "episode_steps": 4000, "n_queries": 2000,
+        "n_walls": 5, "p_env": 0.002}
+    transition_label: ClassVar[str] = r"$P(X_q \mid X_p)$, transition probability (log scale)"
+    #: motor-angle bins of the implied predictor's context
+    context_bins: ClassVar[int] = 20
+    #: discrete states of the ``@oracle`` row (the paper's K)
+    oracle_states: ClassVar[int] = 430
 
     theta_max: float = float(np.pi / 4)
     s_max: float = 3.8
@@ -150,3 +160,29 @@ class Wall(World):
     @property
     def n_contingencies(self) -> int:
         return self.n_walls
+
+    # -- evaluation ----------------------------------------------------------------------------
+    def motor_context(self, motor: np.ndarray) -> np.ndarray:
+        """The implied predictor's context of a motor angle: its bin among ``context_bins``."""
+        edges = np.linspace(-self.theta_max, self.theta_max, self.context_bins + 1)[1:-1]
+        return np.searchsorted(edges, np.asarray(motor).reshape(-1)).astype(np.int64)
+
+    def implied_log_proba(self, train, test, outputs: Mapping[str, np.ndarray], queries,
+                          answers: np.ndarray, alpha: float | str,
+                          info: dict | None = None) -> np.ndarray:
+        """"What will I read at theta*?" from the readings seen near theta* in the contingency
+        of the query's step (train samples: every train step)."""
+        return implied_log_proba(
+            np.asarray(outputs["labels_train"]), self.motor_context(train.motor),
+            self.outcome_bin(train.sensor.reshape(-1)),
+            np.asarray(outputs["labels_test"])[queries.step], self.motor_context(queries.target),
+            answers, queries.n_outcomes, alpha, info)
+
+    def oracle_outputs(self, train, test, train_truth: Mapping[str, np.ndarray],
+                       seed: int) -> dict[str, np.ndarray]:
+        """Majority truth label of each k-means cell of (sensor, motor), K = 430 as the paper's."""
+        from .. import graph
+        model = graph.KMeansStates(self.oracle_states, seed=seed).fit(
+            graph.sensorimotor_features(train))
+        return majority_outputs(model.states_, model.transform(graph.sensorimotor_features(test)),
+                                np.asarray(train_truth[self.truth_label]), self.oracle_states)

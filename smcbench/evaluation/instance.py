@@ -1,0 +1,87 @@
+"""One dataset instance as a run of the evaluator reads it: each part read once, when needed.
+
+The observable parts (observations, queries) are what a method's job is built from; the hidden
+parts (truth, answers, the evaluator's view of the observations) are read only once every
+method run on the instance is done, by :mod:`smcbench.evaluation.scoring`: a private instance
+simulates its truth at that moment (:func:`smcbench.dataset.in_memory`).
+"""
+from __future__ import annotations
+
+import threading
+from functools import cached_property
+
+import numpy as np
+
+from .. import metrics
+from ..dataset import Dataset
+from ..tasks import Observations, Queries, Truth
+from ..worlds.base import ScoredSteps, World
+from .outputs import Expected
+
+
+class Instance:
+    """A :class:`~smcbench.dataset.Dataset` with its parts read once (cached properties)."""
+
+    def __init__(self, dataset: Dataset):
+        self.dataset = dataset
+        self.world: World = dataset.world
+        self._marginal: dict[float | str, tuple[float, float]] = {}
+        self._lock = threading.Lock()
+
+    def __repr__(self) -> str:
+        return f"Instance({self.dataset!r})"
+
+    # -- observable ------------------------------------------------------------------------
+    @cached_property
+    def train(self) -> Observations:
+        return self.dataset.observations("train")
+
+    @cached_property
+    def test(self) -> Observations:
+        return self.dataset.observations("test")
+
+    @cached_property
+    def queries(self) -> Queries:
+        return self.dataset.queries()
+
+    @property
+    def expected(self) -> Expected:
+        """The shapes this instance admits in a method's reply."""
+        return Expected(len(self.train), len(self.test), len(self.queries),
+                        self.queries.n_outcomes, self.world.map_shape)
+
+    # -- hidden (read once the methods are done) -------------------------------------------
+    @cached_property
+    def train_truth(self) -> Truth:
+        return self.dataset.truth("train")
+
+    @cached_property
+    def test_truth(self) -> Truth:
+        return self.dataset.truth("test")
+
+    @cached_property
+    def answers(self) -> np.ndarray:
+        return self.dataset.answers()
+
+    @cached_property
+    def scored(self) -> ScoredSteps:
+        """The test steps ARI is computed on, and their labels (the world decides)."""
+        return self.world.scored_steps(self.test_truth.steps)
+
+    @cached_property
+    def view(self) -> tuple[Observations, Observations]:
+        """(train, test) as the evaluator's predictors read them (:meth:`World.evaluator_view`)."""
+        return self.world.evaluator_view(self.train, self.test, self.train_truth.setup)
+
+    def marginal(self, alpha: float | str) -> tuple[float, float]:
+        """(mean log-likelihood, alpha used) of the marginal predictor: the world's implied
+        predictor of outputs that say nothing (one contingency)."""
+        with self._lock:
+            if alpha not in self._marginal:
+                train, test = self.view
+                info: dict = {}
+                lp = self.world.implied_log_proba(
+                    train, test, self.world.structure_free_outputs(len(train), len(test)),
+                    self.queries, self.answers, alpha, info)
+                self._marginal[alpha] = (metrics.mean_log_likelihood(lp), info["alpha"])
+            return self._marginal[alpha]

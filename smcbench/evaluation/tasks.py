@@ -1,0 +1,240 @@
+"""The runs as tasks: plain-data descriptions, and the function that does them where they land.
+
+A run (one method on one dataset instance, seed and track) is an independent task described by
+plain data: the method's name and hyper-parameters, the dataset's spec as JSON, the seed, the
+track, and the dataset content hash and method code hash the submitter expects.  :func:`run_task`
+does the whole run on whatever machine it lands on: it generates the instance into that
+machine's data folder if it is missing (from the spec and the seed: data are never shipped),
+checks that the data and the method's code hash to what the submitter expects, runs and scores
+(:mod:`smcbench.evaluation.run`), and returns the sealed records.  The submitter collects them
+as they complete and writes each one, once, itself.
+"""
+from __future__ import annotations
+
+import json
+import secrets
+import socket
+import threading
+from contextlib import contextmanager
+from dataclasses import fields
+from pathlib import Path
+from typing import Any, Iterator, Sequence
+
+from ..dataset import in_memory, open_folder
+from ..generate import generate, instance_dir, read_manifest
+from ..methods import MethodError, MethodSpec, locate, scorer_hash
+from ..records import seal
+from ..spec import DatasetSpec
+from .confinement import probe
+from .instance import Instance
+from .references import REFERENCES
+from .run import conclude, failure_record, run_method_on, skeleton
+
+try:
+    import fcntl
+except ImportError:  # not a POSIX system: generation is still atomic, only not deduplicated
+    fcntl = None
+
+#: lock file inside an instance folder, held while the instance is being generated
+LOCK_NAME = ".generate.lock"
+
+
+class TaskError(RuntimeError):
+    """A task its worker refused to run: other data or other code than the submitter's."""
+
+
+# -- task descriptions (plain data) ------------------------------------------------------------
+def _spec_json(spec: DatasetSpec) -> dict[str, Any]:
+    return json.loads(json.dumps(spec.to_json(), sort_keys=True))
+
+
+def instance_task(spec: DatasetSpec, seed: int) -> dict[str, Any]:
+    """What a worker needs to generate (or find) one instance: the spec and the seed."""
+    return {"spec": _spec_json(spec), "pinned": dict(spec.content_sha256), "seed": int(seed)}
+
+
+def run_description(method: MethodSpec, spec: DatasetSpec, seed: int, tracks: Sequence[str], *,
+                    code_sha256: str | None, content_sha256: str | None, command: str = "",
+                    limits: dict | None = None, private: bool = False,
+                    hide: Sequence[str] = ()) -> dict[str, Any]:
+    """The runs of one method on one instance, in ``tracks``, as plain data.
+
+    ``private``: the worker draws fresh instance and test seeds itself (they never exist in
+    the submitting process), simulates the instance in memory, and runs every track on it under
+    full confinement.  ``hide``: more folders the method must not see (a signing key's).
+    """
+    return {**instance_task(spec, seed),
+            "method": {"name": method.name, "params": dict(method.params)}, "tracks": list(tracks),
+            "code_sha256": code_sha256, "content_sha256": content_sha256, "command": command,
+            "limits": dict(limits or {}), "private": bool(private), "hide": [str(p) for p in hide]}
+
+
+def spec_from_task(task: dict[str, Any]) -> DatasetSpec:
+    """The :class:`DatasetSpec` of a task's spec JSON (with the pinned hashes beside it)."""
+    raw = dict(task["spec"])
+    known = {f.name for f in fields(DatasetSpec)} - {"content_sha256"}
+    unknown = sorted(set(raw) - known)
+    if unknown:       # a newer submitter: this worker would silently simulate something else
+        raise TaskError(f"on {socket.gethostname()}: dataset {raw.get('name')!r} has spec "
+                        f"field(s) {', '.join(unknown)} this smcbench does not know (upgrade it)")
+    raw["version"] = str(raw["version"])
+    return DatasetSpec(**raw, content_sha256=dict(task.get("pinned") or {}))
+
+
+# -- the worker's side -------------------------------------------------------------------------
+@contextmanager
+def _file_lock(path: Path) -> Iterator[None]:
+    """An exclusive ``flock`` on ``path`` (threads and processes of one machine, and NFSv4);
+    where the file system has no locks, none (generation stays atomic)."""
+    with open(path, "a") as f:
+        try:
+            locked = fcntl is not None and fcntl.flock(f.fileno(), fcntl.LOCK_EX) is None
+        except OSError:
+            locked = False
+        try:
+            yield
+        finally:
+            if locked:
+                fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+
+
+def generate_here(spec: DatasetSpec, seed: int) -> Path:
+    """Generate (or find) an instance in this machine's data folder.
+
+    Generation is already safe to race (temporary files, renamed, the manifest last, and the
+    bytes are deterministic); the lock only keeps two local workers from doing the work twice.
+    """
+    folder = instance_dir(spec, seed)
+    folder.mkdir(parents=True, exist_ok=True)
+    with _file_lock(folder / LOCK_NAME):
+        return generate(spec, seed, out=folder)
+
+
+def prepare_instance(task: dict[str, Any]) -> dict[str, Any]:
+    """Task: generate (or find) an instance where it runs; return its content hash."""
+    spec = spec_from_task(task)
+    folder = generate_here(spec, task["seed"])
+    return {"content_sha256": read_manifest(folder)["content_sha256"],
+            "pinned": spec.content_sha256.get(str(task["seed"])) or None,
+            "host": socket.gethostname()}
+
+
+#: per thread, the last instance a task opened (consecutive tasks on the same instance, as the
+#: submitters order them, load and prepare it once)
+_held: dict[int, tuple] = {}
+_held_lock = threading.Lock()
+
+
+def _instance(spec: DatasetSpec, seed: int) -> Instance:
+    folder = generate_here(spec, seed)
+    key = ("folder", str(folder), read_manifest(folder)["content_sha256"])
+    me = threading.get_ident()
+    with _held_lock:
+        held = _held.pop(me, None)              # let the previous instance go first
+    if held is not None and held[0] == key:
+        inst = held[1]
+    else:
+        del held
+        inst = Instance(open_folder(folder))
+    with _held_lock:
+        _held[me] = (key, inst)
+    return inst
+
+
+def release_datasets() -> int:
+    """Drop the datasets tasks keep between them (run on the workers when a submitter is done)."""
+    with _held_lock:
+        n = len(_held)
+        _held.clear()
+    return n
+
+
+def method_code_hash(name: str) -> str:
+    """The code hash a record of method ``name`` carries (a reference row: the scorer's); the
+    method's files are read, never imported."""
+    return scorer_hash() if name in REFERENCES else locate(name).code_sha256
+
+
+def run_task(task: dict[str, Any]) -> list[dict[str, Any]]:
+    """Task: the runs of one method on one instance, done wherever it lands; returns the sealed
+    records, one per track (written by the caller).
+
+    Raises :class:`TaskError` (without running) when this machine's data or method code differ
+    from the submitter's, or when a private-seed task cannot be fully confined here; method
+    faults are error records, as in :func:`smcbench.evaluate.run_one`.
+    """
+    host = socket.gethostname()
+    spec, seed, private = spec_from_task(task), int(task["seed"]), bool(task.get("private"))
+    method = MethodSpec(task["method"]["name"], dict(task["method"]["params"]))
+    try:
+        code = method_code_hash(method.name)
+    except MethodError as exc:
+        raise TaskError(f"on {host}: {exc} (a method must be importable on every worker)") from None
+    expected = task.get("code_sha256")
+    if expected and code != expected:
+        raise TaskError(f"on {host}: method {method.name!r} has code hash {code[:16]} here, the "
+                        f"submitter's is {expected[:16]} (another version installed?); not run")
+    if private:
+        if method.name not in REFERENCES:
+            lacking = probe()
+            if lacking:
+                raise TaskError(f"on {host}: --private-seed needs full confinement of the "
+                                f"method, missing here: {lacking[0]}")
+        # drawn here, where the method's process cannot read them; the instance exists in this
+        # process's memory only, and its truth is simulated again once the predictions are in
+        inst = Instance(in_memory(spec, secrets.randbits(63), test_seed=secrets.randbits(63),
+                                  observable_only=True))
+    else:
+        inst = _instance(spec, seed)
+        expected = task.get("content_sha256")
+        if expected and inst.dataset.content_sha256 != expected:
+            raise TaskError(f"on {host}: dataset {spec.name!r} seed {seed} has content "
+                            f"{inst.dataset.content_sha256[:16]} here, the submitter expects {expected[:16]} "
+                            f"(another numpy or CPU?); not run")
+    # every track's method runs before any truth is read (a private instance simulates its
+    # truth only now); then each is scored
+    ran = [run_method_on(method, inst, track, seed, task.get("limits"),
+                         require_full=private, hide=task.get("hide") or ())
+           for track in task["tracks"]]
+    out = []
+    for track, r in zip(task["tracks"], ran):
+        rec = conclude(r, inst, track, seed, task.get("command", ""), task.get("limits"))
+        if private:
+            rec = dict(rec)
+            rec["dataset"] = dict(rec["dataset"], private_seed=inst.dataset.test_seed,
+                                  private_instance_seed=inst.dataset.seed)
+            rec = seal(rec)
+        out.append(rec)
+    return out
+
+
+# -- the submitter's side ----------------------------------------------------------------------
+def one_line(exc: BaseException) -> str:
+    """An exception that came back from a task, as one line."""
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    if isinstance(exc, TaskError):
+        return text
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def failure_records(task: dict[str, Any], message: str) -> list[dict[str, Any]]:
+    """The error records of a task that did not come back (refused, or its worker died).
+
+    They name the data and code the submitter expected, so they sit with the others in
+    results/ and are retried by the next ``smcbench reproduce``.
+    """
+    spec = spec_from_task(task)
+    name = task["method"]["name"]
+    method = {"name": name, "label": MethodSpec(name).label, "params": task["method"]["params"],
+              "reference": name in REFERENCES, "code_sha256": task.get("code_sha256"), "code": ""}
+    dataset = {"name": spec.name, "version": spec.version, "instance": spec.instance_name,
+               "seed": task["seed"], "content_sha256": task.get("content_sha256") or "",
+               "overrides": spec.overrides, "private_seed": None}
+    k = spec.make_world(task["seed"]).n_contingencies
+    return [failure_record(skeleton(method, dataset, track, task["seed"], k,
+                                    task.get("command", "")), "worker", message)
+            for track in task["tracks"]]
+
+
+__all__ = ["run_task", "prepare_instance", "run_description", "instance_task", "spec_from_task",
+           "failure_records", "method_code_hash", "release_datasets", "one_line", "TaskError"]
