@@ -6,12 +6,12 @@ magnitude slower to write and read than the columnar batches of the dataset logs
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
+from .files import atomic_file
 from .logs import PERIOD_NS, LogReader
 from .logs.writer import library_string
 
@@ -35,27 +35,21 @@ def export_foxglove(src: Path, dst: Path, max_steps: int | None = None) -> int:
     if "/truth" in reader.topics:
         tables["/truth"] = reader.table("/truth")
     n = len(tables["/obs"]["t"]) if max_steps is None else min(max_steps, len(tables["/obs"]["t"]))
-    tmp = dst.with_name(f".{dst.name}.{os.getpid()}.tmp")
     count = 0
-    try:
-        with open(tmp, "wb") as f:
-            w = Writer(f, compression=CompressionType.ZSTD)
-            w.start(profile="", library=library_string())
-            for topic, table in tables.items():
-                sid = w.register_schema(f"smcbench{topic.replace('/', '.')}", "jsonschema",
-                                        _schema(topic, table))
-                cid = w.register_channel(topic, "json", sid)
-                rows = {k: v[:n].tolist() for k, v in table.items()}
-                keys = list(rows)
-                for i in range(n):  # per-step messages are the point of this export
-                    msg = json.dumps({k: rows[k][i] for k in keys}, separators=(",", ":")).encode()
-                    w.add_message(cid, log_time=i * PERIOD_NS, publish_time=i * PERIOD_NS,
-                                  data=msg, sequence=i)
-                    count += 1
-            w.add_metadata("smcbench", {"source": src.name, "spec": reader.metadata.get("spec", "")})
-            w.finish()
-        os.replace(tmp, dst)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with atomic_file(dst) as f:
+        w = Writer(f, compression=CompressionType.ZSTD)
+        w.start(profile="", library=library_string())
+        for topic, table in tables.items():
+            sid = w.register_schema(f"smcbench{topic.replace('/', '.')}", "jsonschema",
+                                    _schema(topic, table))
+            cid = w.register_channel(topic, "json", sid)
+            rows = {k: v[:n].tolist() for k, v in table.items()}
+            keys = list(rows)
+            for i in range(n):  # per-step messages are the point of this export
+                msg = json.dumps({k: rows[k][i] for k in keys}, separators=(",", ":")).encode()
+                w.add_message(cid, log_time=i * PERIOD_NS, publish_time=i * PERIOD_NS,
+                              data=msg, sequence=i)
+                count += 1
+        w.add_metadata("smcbench", {"source": src.name, "spec": reader.metadata.get("spec", "")})
+        w.finish()
     return count

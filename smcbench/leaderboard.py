@@ -27,6 +27,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
+from .files import atomic_write
 from .records import RecordError, iter_records, validate
 from .spec import SpecError, resolve, standard_names
 from .statistics import format_rank, rank_column, t_interval
@@ -655,14 +656,6 @@ def runs_json(records: list[dict], keys=None) -> str:
                       allow_nan=False) + "\n"
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    import os
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def write_leaderboard(results: Path, out: Path, readme: Path | None = None,
                       variants: bool = False, keys=None, csv: Path | None = None,
                       json_out: Path | None = None,
@@ -675,13 +668,13 @@ def write_leaderboard(results: Path, out: Path, readme: Path | None = None,
     records = [rec for _, rec in load_records(results, variants, keys)]
     text, warnings = _board(records, keys)
     text += "\n"
-    _write_atomic(Path(out), text)
+    atomic_write(Path(out), text)
     if readme is not None:
         update_readme(Path(readme), text)
     if csv is not None:
-        _write_atomic(Path(csv), runs_csv(records, keys))
+        atomic_write(Path(csv), runs_csv(records, keys))
     if json_out is not None:
-        _write_atomic(Path(json_out), runs_json(records, keys))
+        atomic_write(Path(json_out), runs_json(records, keys))
     for line in warnings if warn else ():
         warn(line)
     return text
@@ -698,13 +691,10 @@ def readme_block(leaderboard_text: str) -> str:
 
 
 def update_readme(readme: Path, leaderboard_text: str) -> None:
-    import os
     text = readme.read_text()
     if START not in text or END not in text:
         raise LeaderboardError(f"{readme}: no {START} ... {END} block to fill")
     head, rest = text.split(START, 1)
     _, tail = rest.split(END, 1)
     new = f"{head}{START}\n{readme_block(leaderboard_text)}\n{END}{tail}"
-    tmp = readme.with_name(f".{readme.name}.{os.getpid()}.tmp")
-    tmp.write_text(new)
-    os.replace(tmp, readme)
+    atomic_write(readme, new)

@@ -13,10 +13,11 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import re
 from pathlib import Path
 from typing import Any, Iterator
+
+from .files import atomic_write, read_json_object
 
 SCHEMA = "smcbench.record/1"
 REQUIRED = ("schema", "method", "dataset", "track", "seed", "status", "metrics", "digest")
@@ -65,24 +66,14 @@ def write_record(root: Path, record: dict[str, Any]) -> Path:
     record = seal(record)
     path = record_path(root, record)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(record, indent=1, sort_keys=True, allow_nan=False) + "\n")
-    with open(tmp, "rb") as f:
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    atomic_write(path, json.dumps(record, indent=1, sort_keys=True, allow_nan=False) + "\n",
+                 fsync=True)
     return path
 
 
 def read_record(path: Path) -> dict[str, Any]:
     """Read and check one record: JSON, required fields, digest."""
-    try:
-        rec = json.loads(Path(path).read_text())
-    except OSError as exc:
-        raise RecordError(f"{path}: cannot read ({exc.strerror})") from None
-    except ValueError as exc:
-        raise RecordError(f"{path}: malformed JSON ({exc})") from None
-    if not isinstance(rec, dict):
-        raise RecordError(f"{path}: a record must be a JSON object")
+    rec = read_json_object(path, "record", RecordError)
     missing = [k for k in REQUIRED if k not in rec]
     if missing:
         raise RecordError(f"{path}: record lacks field {missing[0]!r}")

@@ -22,7 +22,6 @@ import base64
 import binascii
 import datetime as _dt
 import hashlib
-import json
 import os
 import re
 from pathlib import Path
@@ -32,6 +31,7 @@ from cryptography.exceptions import InvalidSignature, UnsupportedAlgorithm
 from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey, Ed25519PublicKey
 
+from .files import read_json
 from .records import RecordError, canonical
 
 KEYS_FILE = Path(__file__).resolve().parent / "keys" / "maintainers.json"
@@ -128,12 +128,7 @@ def _b64(text: Any, size: int, what: str, where: str) -> bytes:
 def trusted_keys(path: Path | None = None) -> dict[str, Ed25519PublicKey]:
     """The maintainers' published public keys (``smcbench/keys/maintainers.json``) by key id."""
     path = Path(path) if path is not None else KEYS_FILE
-    try:
-        entries = json.loads(path.read_text())
-    except OSError as exc:
-        raise SigningError(f"{path}: cannot read the maintainer keys ({exc.strerror})") from None
-    except ValueError as exc:
-        raise SigningError(f"{path}: malformed JSON ({exc})") from None
+    entries = read_json(path, "maintainer keys", SigningError)
     if not isinstance(entries, list):
         raise SigningError(f"{path}: must hold a list of keys")
     out: dict[str, Ed25519PublicKey] = {}

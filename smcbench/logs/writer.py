@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import socket
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
@@ -19,6 +18,7 @@ import numpy as np
 from mcap.writer import CompressionType, IndexType, Writer
 
 from .. import __version__
+from ..files import temporary_path
 from .wire import Column, WireError, columns_of, columns_to_json, encode, schema
 
 PROFILE = "smcbench"
@@ -31,15 +31,6 @@ BATCH_BYTES = 8 << 20
 #: the largest chunk (uncompressed) a writer may produce and a reader accepts: one batch of at
 #: most ``BATCH_BYTES`` (or one row, if a row is larger) plus its records, with ample room
 MAX_CHUNK_BYTES = 64 << 20
-
-
-def temporary_path(path: Path) -> Path:
-    """Where ``path`` is written before it is renamed into place: ``.NAME.PID@HOST.tmp``.
-
-    The host keeps a cleaner on one machine from deleting the temporary file of a writer that
-    runs on another (instance folders may be shared, for example over NFS by cluster workers).
-    """
-    return path.with_name(f".{path.name}.{os.getpid()}@{socket.gethostname()}.tmp")
 
 
 def library_string() -> str:
