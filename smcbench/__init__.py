@@ -8,6 +8,6 @@ __version__ = "0.1.0"
 
 from .dataset import Dataset, load  # noqa: E402
 from .spec import resolve  # noqa: E402
-from .tasks import Observations, Queries, Truth  # noqa: E402
+from .observations import Observations, Queries, Truth  # noqa: E402
 
 __all__ = ["Dataset", "Observations", "Queries", "Truth", "load", "resolve", "__version__"]

@@ -14,7 +14,7 @@ import numpy as np
 from .generate import VerifyError, content_sha256, generate, instance_dir, read_manifest, simulate
 from .logs import LogReader, table_hash
 from .spec import DatasetSpec, SpecError, resolve
-from .tasks import Observations, Queries, Truth
+from .observations import Observations, Queries, Truth
 
 TableSource = Callable[[str, str], dict[str, np.ndarray] | None]
 

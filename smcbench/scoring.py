@@ -37,7 +37,7 @@ def _camera_order(ds: Dataset, cache: dict) -> tuple[Any, Any]:
         world = ds.world
         train, test = cache["train_obs"], cache["test_obs"]
         if getattr(world, "permute_fields", False):
-            from .tasks import Observations
+            from .observations import Observations
             perm = ds.truth("train").setup["field_permutation"]
             train, test = (Observations(o.t, o.episode, o.motor, o.command,
                                         world.unpermute(o.sensor, perm), o.description)

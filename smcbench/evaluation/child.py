@@ -54,7 +54,7 @@ def _summary(method) -> tuple[Any, str | None]:
 
 
 def main(reply_fd: int) -> None:
-    from smcbench.tasks import Observations, Queries
+    from smcbench.observations import Observations, Queries
     stage = "receive"
     reply = os.fdopen(reply_fd, "wb")
     reply.write(b"\x01")           # started: the evaluator observes the sandbox now
