@@ -96,12 +96,8 @@ def _file_source(folder: Path) -> TableSource:
 def open_folder(folder: str | Path) -> Dataset:
     """Open a generated instance folder (as written by ``smcbench generate``)."""
     folder = Path(folder)
-    manifest = read_manifest(folder)
-    raw = manifest["spec"]
-    spec = DatasetSpec(name=raw["name"], version=raw["version"], world=raw["world"],
-                       params=raw["params"], description=raw.get("description", ""),
-                       evaluation=raw.get("evaluation", {}), overrides=raw.get("overrides", {}),
-                       per_seed=raw.get("per_seed", {}))
+    manifest = read_manifest(folder)      # its spec is checked by DatasetSpec.from_json
+    spec = DatasetSpec.from_json(manifest["spec"])
     try:
         spec.make_world(manifest["seed"])
     except (KeyError, TypeError, ValueError) as exc:

@@ -9,13 +9,14 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
+from .files import read_json_object
 from .worlds import WORLDS, World
 
 #: mixed into the seed that draws per-seed parameters (independent of the simulation's streams)
@@ -73,6 +74,36 @@ class DatasetSpec:
             out["per_seed"] = self.per_seed
         return out
 
+    @classmethod
+    def from_json(cls, raw: Any, content_sha256: Mapping[str, str] | None = None) -> "DatasetSpec":
+        """The spec whose :meth:`to_json` is ``raw`` (as a manifest, a log or a task carries it);
+        ``content_sha256``: the expected hashes, which :meth:`to_json` leaves out.
+
+        Each field is checked for its type, the world must be known and no field may be one this
+        version does not know (it would silently simulate something else); anything else is a
+        one-line :class:`SpecError` naming the field as ``spec.FIELD``, since manifests, logs
+        and tasks all hold the spec in a field ``spec``.
+        """
+        if not isinstance(raw, Mapping):
+            raise SpecError("field 'spec' must be an object")
+        unknown = sorted(str(k) for k in set(raw) - _JSON_FIELDS)
+        if unknown:
+            raise SpecError(f"field 'spec' has field(s) {', '.join(unknown)[:120]} this smcbench "
+                            f"does not know (upgrade it?)")
+        for key in ("name", "version", "world"):
+            if not isinstance(raw.get(key), str):
+                raise SpecError(f"field 'spec' lacks a string {key!r}")
+        if "params" not in raw:
+            raise SpecError("field 'spec' lacks field 'params'")
+        for key in ("params", "evaluation", "overrides", "per_seed"):
+            if not isinstance(raw.get(key, {}), dict):
+                raise SpecError(f"field 'spec.{key}' must be an object")
+        if not isinstance(raw.get("description", ""), str):
+            raise SpecError("field 'spec.description' must be a string")
+        if raw["world"] not in WORLDS:
+            raise SpecError(f"unknown world {raw['world']!r:.40} (known: {', '.join(sorted(WORLDS))})")
+        return cls(**copy.deepcopy(dict(raw)), content_sha256=dict(content_sha256 or {}))
+
     @property
     def instance_name(self) -> str:
         """Folder-safe name of the variant: the name, plus a hash of any overrides."""
@@ -80,6 +111,10 @@ class DatasetSpec:
             return f"{self.name}-v{self.version}"
         digest = hashlib.sha256(json.dumps(self.overrides, sort_keys=True).encode()).hexdigest()
         return f"{self.name}-v{self.version}-{digest[:10]}"
+
+
+#: the fields of :meth:`DatasetSpec.to_json` (the expected hashes are not part of it)
+_JSON_FIELDS = frozenset(f.name for f in fields(DatasetSpec)) - {"content_sha256"}
 
 
 def spec_dir() -> Path:
@@ -92,14 +127,8 @@ def standard_names() -> list[str]:
 
 
 def read_spec_file(path: Path) -> dict[str, Any]:
-    try:
-        raw = json.loads(path.read_text())
-    except OSError as exc:
-        raise SpecError(f"{path}: cannot read spec ({exc.strerror})") from None
-    except ValueError as exc:
-        raise SpecError(f"{path}: malformed JSON ({exc})") from None
-    if not isinstance(raw, dict):
-        raise SpecError(f"{path}: a spec must be a JSON object")
+    """A spec file's mapping, checked for the fields :func:`resolve` reads first."""
+    raw = read_json_object(path, "spec", SpecError)
     for key in ("name", "version", "world", "params"):
         if key not in raw:
             raise SpecError(f"{path}: spec lacks field {key!r}")
