@@ -48,7 +48,8 @@ from typing import Any, Callable  # noqa: E402
 import numpy as np  # noqa: E402
 import zstandard  # noqa: E402
 
-from smcbench.generate import generate, simulate  # noqa: E402
+from smcbench.generate import generate  # noqa: E402
+from smcbench.simulate import simulate  # noqa: E402
 from smcbench.logs import LogReader, write_log  # noqa: E402
 from smcbench.logs.writer import BATCH_BYTES, BATCH_ROWS  # noqa: E402
 from smcbench.spec import resolve  # noqa: E402

@@ -10,7 +10,7 @@ Each size runs in fresh subprocesses (one per stage), on the wall world with ``t
 and a fixed test split of 1e6 steps (its queries need the test split's truth):
 
   generate  ``smcbench.generate.generate`` (simulate in blocks, stream to MCAP, re-read to hash);
-  verify    ``smcbench.generate.verify`` (file hashes and the decoded-content hash);
+  verify    ``smcbench.storage.verify`` (file hashes and the decoded-content hash);
   load      ``Dataset.observations("train")`` (every /obs column, filled batch by batch);
   batches   ``LogReader.batches("/obs")`` over the whole table (what an online method reads).
 
@@ -40,7 +40,8 @@ import json, sys, time
 from pathlib import Path
 stage, n, folder = sys.argv[1], int(float(sys.argv[2])), Path(sys.argv[3])
 from smcbench.spec import resolve
-from smcbench.generate import generate, verify
+from smcbench.generate import generate
+from smcbench.storage import verify
 from smcbench.dataset import open_folder
 from smcbench.logs import LogReader
 spec = resolve("wall", {"train_steps": n, "test_steps": 1_000_000})

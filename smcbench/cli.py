@@ -13,7 +13,7 @@ class CLIError(Exception):
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
-    from .generate import VerifyError
+    from .storage import VerifyError
     from .logs import LogError
     from .methods import MethodError
     from .leaderboard import LeaderboardError
@@ -51,7 +51,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    from .generate import verify
+    from .storage import verify
     for folder in args.dir:
         manifest = verify(folder, deep=not args.quick)
         print(f"ok {folder} content {manifest['content_sha256'][:16]}")

@@ -11,10 +11,12 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .generate import VerifyError, content_sha256, generate, instance_dir, read_manifest, simulate
+from .generate import generate
 from .logs import LogReader, table_hash
-from .spec import DatasetSpec, SpecError, resolve
 from .observations import Observations, Queries, Truth
+from .simulate import content_sha256, simulate
+from .spec import DatasetSpec, SpecError, resolve
+from .storage import VerifyError, instance_dir, read_manifest
 
 TableSource = Callable[[str, str], dict[str, np.ndarray] | None]
 

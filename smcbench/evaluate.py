@@ -46,7 +46,7 @@ MAX_PROCESSES = 256
 
 def versions() -> dict[str, str]:
     """The versions a record carries: smcbench, Python, and the libraries that shape scores."""
-    from .generate import package_versions
+    from .versions import package_versions
     out = package_versions(("numpy", "scipy", "scikit-learn", "mcap", "igraph", "networkx", "pandas"))
     return {"smcbench": out.pop("smcbench"), "python": sys.version.split()[0], **out}
 
@@ -97,7 +97,7 @@ def job_message(method: MethodSpec, source: MethodSource, seed: int, k: int | No
 
 def hidden_folders(ds: Dataset, extra: Sequence[str] = ()) -> list[str]:
     """Folders a method must not see: the data folders, and where keys are kept."""
-    from .generate import data_dir
+    from .storage import data_dir
     home = Path.home()
     out = [data_dir(), home / ".config" / "smcbench", home / ".ssh", home / ".gnupg", *extra]
     if ds.path is not None:
@@ -298,7 +298,7 @@ def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], s
                  hide: list[str]) -> list[dict]:
     """:func:`evaluate`'s submitting side: prepare the instances, run, write as records come."""
     from . import executors as ex
-    from .generate import remove_stale_temporaries
+    from .files import remove_stale_temporaries
     instances = [(spec, seed) for spec in specs for seed in seeds]
     content: list[str | None] = [None] * len(instances)
     if not private_seed:   # generated where they are used; the hash each task must find is the first one's
@@ -339,7 +339,8 @@ def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], s
 def load_spec(spec: DatasetSpec, seed: int) -> Dataset:
     """Load (generating if needed) the public instance of a resolved spec."""
     from .dataset import open_folder
-    from .generate import generate, instance_dir
+    from .generate import generate
+    from .storage import instance_dir
     folder = instance_dir(spec, seed)
     generate(spec, seed, out=folder)
     return open_folder(folder)

@@ -29,12 +29,13 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence
 
 from .dataset import Dataset, in_memory, open_folder
-from .generate import generate, instance_dir, read_manifest
+from .generate import generate
 from .evaluation.confinement import die_with_parent, probe, protect_self
 from .methods import MethodError, MethodSpec, locate, scorer_hash
 from .records import SCHEMA, seal
 from .scoring import REFERENCES
 from .spec import DatasetSpec
+from .storage import instance_dir, read_manifest
 
 try:
     import fcntl
@@ -227,7 +228,8 @@ def run_task(task: dict[str, Any]) -> list[dict[str, Any]]:
 
 def worker_environment() -> dict[str, str]:
     """What a worker runs with (checked against the submitter's when connecting)."""
-    from .generate import data_dir, package_versions
+    from .storage import data_dir
+    from .versions import package_versions
     return {"host": socket.gethostname(), "python": sys.version.split()[0],
             "data": str(data_dir()), **package_versions(("numpy", "scipy", "scikit-learn"))}
 

@@ -24,7 +24,7 @@ from .leaderboard import write_leaderboard
 from .methods import MethodSpec
 from .evaluation import sandbox
 from .evaluation.confinement import protect_self, remove_stale_cgroups
-from .generate import remove_stale_temporaries
+from .files import remove_stale_temporaries
 from .records import RecordError, read_record, record_path, validate, write_record
 from .spec import DatasetSpec, resolve, standard_names
 

@@ -5,9 +5,9 @@ import itertools
 import json
 from pathlib import Path
 
-from .generate import read_manifest
 from .logs import LogReader
 from .spec import resolve, standard_names
+from .storage import read_manifest
 
 
 def _k(spec, world) -> str:

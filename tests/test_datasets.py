@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import smcbench
-from smcbench.generate import VerifyError, generate, verify
+from smcbench.generate import generate
+from smcbench.storage import VerifyError, verify
 from smcbench.spec import SpecError, resolve, standard_names
 
 from conftest import ROOT, SMALL, run_cli
@@ -89,7 +90,7 @@ def test_generation_resumes_and_ignores_incomplete_folders(tmp_path):
 def test_stale_temporaries_of_this_host_only_are_removed(tmp_path):
     import socket
     import subprocess
-    from smcbench.generate import remove_stale_temporaries
+    from smcbench.files import remove_stale_temporaries
     dead = subprocess.Popen(["true"])
     dead.wait()                                          # a process id that no longer runs
     here = socket.gethostname()

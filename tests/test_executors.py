@@ -17,7 +17,7 @@ from smcbench.evaluation import confinement
 
 from smcbench import executors as ex
 from smcbench.evaluate import TRACKS, evaluate
-from smcbench.generate import verify
+from smcbench.storage import verify
 from smcbench.methods import MethodSpec
 from smcbench.records import iter_records, read_record, write_record
 from smcbench.reproduce import reproduce

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from smcbench.generate import VerifyError, verify
+from smcbench.storage import VerifyError, verify
 from smcbench.logs import LogError, LogReader, write_log
 from smcbench.records import RecordError, iter_records, read_record, seal, write_record
 

@@ -10,7 +10,9 @@ import json
 import numpy as np
 import pytest
 
-from smcbench.generate import generate, simulate, verify
+from smcbench.generate import generate
+from smcbench.simulate import simulate
+from smcbench.storage import verify
 from smcbench.logs import LogReader, table_hash, write_log
 from smcbench.logs.writer import BATCH_ROWS, LogWriter
 from smcbench.spec import resolve

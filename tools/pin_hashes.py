@@ -10,7 +10,8 @@ import json
 import sys
 from pathlib import Path
 
-from smcbench.generate import generate, instance_dir
+from smcbench.generate import generate
+from smcbench.storage import instance_dir
 from smcbench.spec import resolve, standard_names
 
 ROOT = Path(__file__).resolve().parents[1]

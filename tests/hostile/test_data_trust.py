@@ -20,7 +20,8 @@ from mcap.writer import CompressionType, Writer
 
 import smcbench.spec
 from smcbench.cli import main
-from smcbench.generate import VerifyError, _complete, generate, verify
+from smcbench.generate import generate
+from smcbench.storage import VerifyError, is_complete, verify
 from smcbench.logs import LogError, LogReader, file_sha256, write_log
 from smcbench.logs.writer import PROFILE
 from smcbench.spec import resolve
@@ -180,7 +181,7 @@ def test_another_seeds_content_relabelled_as_seed_0_differs_from_the_pinned_hash
         _one_line_naming(exc.value, seed1 / "manifest.json")
     assert verify(seed0)["seed"] == 0
     # resuming does not keep it: the instance is regenerated to the pinned content
-    assert not _complete(seed1, resolve("tiny"), 0)
+    assert not is_complete(seed1, resolve("tiny"), 0)
     generate(resolve("tiny"), 0, out=seed1)
     assert verify(seed1)["content_sha256"] == _manifest(seed0)["content_sha256"]
 
@@ -202,7 +203,7 @@ def test_a_log_whose_own_split_disagrees_is_refused(wall):
     m = _manifest(wall)
     m["files"]["test.mcap"] = m["files"]["train.mcap"]
     m["splits"]["test"]["content_sha256"] = m["splits"]["train"]["content_sha256"]
-    from smcbench.generate import content_sha256
+    from smcbench.simulate import content_sha256
     m["content_sha256"] = content_sha256({s: m["splits"][s]["content_sha256"] for s in ("train", "test")})
     _write_manifest(wall, m)
     with pytest.raises(VerifyError, match="the log holds split 'train', expected 'test'") as exc:
@@ -219,11 +220,11 @@ def test_quick_verification_says_it_does_not_prove_content():
 def test_resume_regenerates_a_same_sized_log_whose_content_differs(wall):
     spec = resolve("wall", SMALL["wall"])
     good = (wall / "train.mcap").read_bytes()
-    assert _complete(wall, spec, 0)
+    assert is_complete(wall, spec, 0)
     data = bytearray(good)
     data[len(data) // 2] ^= 1                          # same size, other bytes
     (wall / "train.mcap").write_bytes(bytes(data))
-    assert not _complete(wall, spec, 0)
+    assert not is_complete(wall, spec, 0)
     generate(spec, 0, out=wall)
     assert (wall / "train.mcap").read_bytes() == good
 
@@ -237,11 +238,11 @@ def test_resume_regenerates_a_log_rewritten_with_other_content_and_a_matching_ma
     tables["/truth/answers"]["outcome"] = tables["/truth/answers"]["outcome"][::-1].copy()
     meta = {k: v for k, v in reader.metadata.items() if k not in ("rows", "tables", "format_version",
                                                                   "end_time_ns")}
-    from smcbench.generate import TOPICS
+    from smcbench.simulate import TOPICS
     names = {topic: f"smcbench.wall.{message}" for topic, message in TOPICS.items()}
     write_log(wall / "test.mcap", tables, meta, names)
     _write_manifest(wall, _refresh_files(wall, _manifest(wall)))
-    assert not _complete(wall, spec, 0)
+    assert not is_complete(wall, spec, 0)
     generate(spec, 0, out=wall)
     assert (wall / "test.mcap").read_bytes() == good
 
@@ -415,7 +416,7 @@ def test_a_malformed_manifest_is_a_one_line_error_naming_it(wall, case, capsys):
         assert needle in _one_line_naming(exc.value, named)
     assert needle in _cli_error(capsys, ["verify", str(wall)], named)
     assert needle in _cli_error(capsys, ["verify", "--quick", str(wall)], named)
-    assert not _complete(wall, resolve("wall", SMALL["wall"]), 0)
+    assert not is_complete(wall, resolve("wall", SMALL["wall"]), 0)
 
 
 def _meta(**changes):
@@ -468,7 +469,7 @@ def test_a_malformed_log_with_valid_crcs_is_a_one_line_error_naming_it(wall, cas
         assert needle in _one_line_naming(vexc.value, log)
     assert needle in _cli_error(capsys, ["info", str(log)], log)
     assert needle in _cli_error(capsys, ["verify", str(wall)], log)
-    assert not _complete(wall, resolve("wall", SMALL["wall"]), 0)
+    assert not is_complete(wall, resolve("wall", SMALL["wall"]), 0)
 
 
 def test_open_folder_refuses_a_manifest_whose_spec_is_no_world(wall):
