@@ -1,6 +1,7 @@
 """Dataset specs, generation, verification, loading and the command line around them."""
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -8,8 +9,8 @@ import pytest
 
 import smcbench
 from smcbench.generate import generate
+from smcbench.spec import DatasetSpec, SpecError, resolve, standard_names
 from smcbench.storage import VerifyError, verify
-from smcbench.spec import SpecError, resolve, standard_names
 
 from conftest import ROOT, SMALL, run_cli
 
@@ -40,6 +41,63 @@ def test_overrides_are_typed_and_named():
         resolve("wall", {"n_walls": "1.5"})
     with pytest.raises(SpecError, match="unknown dataset 'walls'"):
         resolve("walls")
+
+
+def test_a_spec_survives_its_json_for_every_standard_dataset_and_a_variant():
+    specs = [resolve(n) for n in standard_names()] + [resolve("wall", {"p_env": 0.01})]
+    for spec in specs:
+        raw = json.loads(json.dumps(spec.to_json()))        # as a manifest, log or task holds it
+        assert DatasetSpec.from_json(raw, spec.content_sha256) == spec, spec.name
+        assert DatasetSpec.from_json(raw) == dataclasses.replace(spec, content_sha256={})
+        assert DatasetSpec.from_json(raw).to_json() == spec.to_json()
+
+
+def test_a_spec_mapping_is_decoded_without_sharing_the_callers_objects():
+    raw = resolve("wall").to_json()
+    spec = DatasetSpec.from_json(raw)
+    raw["params"]["p_env"] = -1.0
+    assert spec.params["p_env"] == resolve("wall").params["p_env"]
+
+
+def _without(key):
+    def edit(raw):
+        del raw[key]
+    return edit
+
+
+def _setting(key, value):
+    def edit(raw):
+        raw[key] = value
+    return edit
+
+
+SPEC_CASES = {
+    "no-name": (_without("name"), "field 'spec' lacks a string 'name'"),
+    "version-a-number": (_setting("version", 1), "field 'spec' lacks a string 'version'"),
+    "no-params": (_without("params"), "field 'spec' lacks field 'params'"),
+    "params-a-list": (_setting("params", []), "field 'spec.params' must be an object"),
+    "evaluation-a-string": (_setting("evaluation", "fast"), "field 'spec.evaluation' must be an object"),
+    "per-seed-a-list": (_setting("per_seed", [1]), "field 'spec.per_seed' must be an object"),
+    "description-a-number": (_setting("description", 3), "field 'spec.description' must be a string"),
+    "unknown-world": (_setting("world", "moon"), "unknown world 'moon'"),
+    "unknown-field": (_setting("gravity", 9.8), "field 'spec' has field(s) gravity this smcbench does not know"),
+    "pinned-hashes-inside": (_setting("content_sha256", {}), "field(s) content_sha256"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(SPEC_CASES))
+def test_a_bad_spec_mapping_is_a_one_line_error_naming_the_field(case):
+    edit, needle = SPEC_CASES[case]
+    raw = resolve("wall").to_json()
+    edit(raw)
+    with pytest.raises(SpecError) as exc:
+        DatasetSpec.from_json(raw)
+    assert needle in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_a_spec_that_is_no_mapping_is_refused():
+    with pytest.raises(SpecError, match="^field 'spec' must be an object$"):
+        DatasetSpec.from_json(["wall"])
 
 
 def test_generation_is_deterministic_and_verified(tmp_path):
