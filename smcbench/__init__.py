@@ -6,7 +6,7 @@ Perception: A Developmental Approach to Sensorimotor Contingencies").
 """
 from .dataset import Dataset, load
 from .spec import resolve
-from .tasks import Observations, Queries, Truth
-from .version import __version__
+from .observations import Observations, Queries, Truth
+from .versions import __version__
 
 __all__ = ["Dataset", "Observations", "Queries", "Truth", "load", "resolve", "__version__"]

@@ -27,7 +27,8 @@ class ExecutorError(ValueError):
 
 def worker_environment() -> dict[str, str]:
     """What a worker runs with (checked against the submitter's when connecting)."""
-    from .generate import data_dir, package_versions
+    from .storage import data_dir
+    from .versions import package_versions
     return {"host": socket.gethostname(), "python": sys.version.split()[0],
             "data": str(data_dir()), **package_versions(("numpy", "scipy", "scikit-learn"))}
 

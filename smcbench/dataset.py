@@ -11,10 +11,12 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .generate import VerifyError, content_sha256, generate, instance_dir, read_manifest, simulate
+from .generate import generate
 from .logs import LogReader, table_hash
+from .observations import Observations, Queries, Truth
+from .simulate import content_sha256, simulate
 from .spec import DatasetSpec, SpecError, resolve
-from .tasks import Observations, Queries, Truth
+from .storage import VerifyError, instance_dir, read_manifest
 
 TableSource = Callable[[str, str], dict[str, np.ndarray] | None]
 
@@ -96,12 +98,8 @@ def _file_source(folder: Path) -> TableSource:
 def open_folder(folder: str | Path) -> Dataset:
     """Open a generated instance folder (as written by ``smcbench generate``)."""
     folder = Path(folder)
-    manifest = read_manifest(folder)
-    raw = manifest["spec"]
-    spec = DatasetSpec(name=raw["name"], version=raw["version"], world=raw["world"],
-                       params=raw["params"], description=raw.get("description", ""),
-                       evaluation=raw.get("evaluation", {}), overrides=raw.get("overrides", {}),
-                       per_seed=raw.get("per_seed", {}))
+    manifest = read_manifest(folder)      # its spec is checked by DatasetSpec.from_json
+    spec = DatasetSpec.from_json(manifest["spec"])
     try:
         spec.make_world(manifest["seed"])
     except (KeyError, TypeError, ValueError) as exc:

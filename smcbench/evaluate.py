@@ -120,7 +120,7 @@ def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], s
                  limits: dict | None, command: str, say: Callable[[str], None], key,
                  hide: list[str]) -> list[dict]:
     """:func:`evaluate`'s submitting side: prepare the instances, run, write as records come."""
-    from .generate import remove_stale_temporaries
+    from .files import remove_stale_temporaries
     instances = [(spec, seed) for spec in specs for seed in seeds]
     content: list[str | None] = [None] * len(instances)
     if not private_seed:   # generated where they are used; the hash each task must find is the first one's
@@ -161,7 +161,8 @@ def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], s
 def load_spec(spec: DatasetSpec, seed: int) -> Dataset:
     """Load (generating if needed) the public instance of a resolved spec."""
     from .dataset import open_folder
-    from .generate import generate, instance_dir
+    from .generate import generate
+    from .storage import instance_dir
     folder = instance_dir(spec, seed)
     generate(spec, seed, out=folder)
     return open_folder(folder)

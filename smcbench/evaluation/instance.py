@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import metrics
 from ..dataset import Dataset
-from ..tasks import Observations, Queries, Truth
+from ..observations import Observations, Queries, Truth
 from ..worlds.base import ScoredSteps, World
 from .outputs import Expected
 

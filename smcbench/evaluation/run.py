@@ -32,7 +32,7 @@ MAX_PROCESSES = 256
 
 def versions() -> dict[str, str]:
     """The versions a record carries: smcbench, Python, and the libraries that shape scores."""
-    from ..generate import package_versions
+    from ..versions import package_versions
     out = package_versions(("numpy", "scipy", "scikit-learn", "mcap", "igraph", "networkx", "pandas"))
     return {"smcbench": out.pop("smcbench"), "python": sys.version.split()[0], **out}
 
@@ -92,7 +92,7 @@ def job_message(method: MethodSpec, source: MethodSource, seed: int, k: int | No
 
 def hidden_folders(ds: Dataset, extra: Sequence[str] = ()) -> list[str]:
     """Folders a method must not see: the data folders, and where keys are kept."""
-    from ..generate import data_dir
+    from ..storage import data_dir
     home = Path.home()
     out = [data_dir(), home / ".config" / "smcbench", home / ".ssh", home / ".gnupg", *extra]
     if ds.path is not None:

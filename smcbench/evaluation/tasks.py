@@ -15,28 +15,19 @@ import json
 import secrets
 import socket
 import threading
-from contextlib import contextmanager
 from dataclasses import fields
-from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Sequence
 
 from ..dataset import in_memory, open_folder
-from ..generate import generate, instance_dir, read_manifest
+from ..generate import generate_here
+from ..storage import read_manifest
 from ..methods import MethodError, MethodSpec, locate, scorer_hash
 from ..records import seal
-from ..spec import DatasetSpec
+from ..spec import DatasetSpec, SpecError
 from .confinement import probe
 from .instance import Instance
 from .references import REFERENCES
 from .run import conclude, failure_record, run_method_on, skeleton
-
-try:
-    import fcntl
-except ImportError:  # not a POSIX system: generation is still atomic, only not deduplicated
-    fcntl = None
-
-#: lock file inside an instance folder, held while the instance is being generated
-LOCK_NAME = ".generate.lock"
 
 
 class TaskError(RuntimeError):
@@ -70,46 +61,16 @@ def run_description(method: MethodSpec, spec: DatasetSpec, seed: int, tracks: Se
 
 
 def spec_from_task(task: dict[str, Any]) -> DatasetSpec:
-    """The :class:`DatasetSpec` of a task's spec JSON (with the pinned hashes beside it)."""
-    raw = dict(task["spec"])
-    known = {f.name for f in fields(DatasetSpec)} - {"content_sha256"}
-    unknown = sorted(set(raw) - known)
-    if unknown:       # a newer submitter: this worker would silently simulate something else
-        raise TaskError(f"on {socket.gethostname()}: dataset {raw.get('name')!r} has spec "
-                        f"field(s) {', '.join(unknown)} this smcbench does not know (upgrade it)")
-    raw["version"] = str(raw["version"])
-    return DatasetSpec(**raw, content_sha256=dict(task.get("pinned") or {}))
+    """The :class:`DatasetSpec` of a task's spec JSON (with the pinned hashes beside it); a spec
+    this smcbench cannot read (a newer submitter's) is refused: the worker would silently
+    simulate something else."""
+    try:
+        return DatasetSpec.from_json(task["spec"], dict(task.get("pinned") or {}))
+    except SpecError as exc:
+        raise TaskError(f"on {socket.gethostname()}: {exc} (upgrade smcbench here?)") from None
 
 
 # -- the worker's side -------------------------------------------------------------------------
-@contextmanager
-def _file_lock(path: Path) -> Iterator[None]:
-    """An exclusive ``flock`` on ``path`` (threads and processes of one machine, and NFSv4);
-    where the file system has no locks, none (generation stays atomic)."""
-    with open(path, "a") as f:
-        try:
-            locked = fcntl is not None and fcntl.flock(f.fileno(), fcntl.LOCK_EX) is None
-        except OSError:
-            locked = False
-        try:
-            yield
-        finally:
-            if locked:
-                fcntl.flock(f.fileno(), fcntl.LOCK_UN)
-
-
-def generate_here(spec: DatasetSpec, seed: int) -> Path:
-    """Generate (or find) an instance in this machine's data folder.
-
-    Generation is already safe to race (temporary files, renamed, the manifest last, and the
-    bytes are deterministic); the lock only keeps two local workers from doing the work twice.
-    """
-    folder = instance_dir(spec, seed)
-    folder.mkdir(parents=True, exist_ok=True)
-    with _file_lock(folder / LOCK_NAME):
-        return generate(spec, seed, out=folder)
-
-
 def prepare_instance(task: dict[str, Any]) -> dict[str, Any]:
     """Task: generate (or find) an instance where it runs; return its content hash."""
     spec = spec_from_task(task)

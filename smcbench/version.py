@@ -1,2 +1,0 @@
-"""The version of smcbench (one place; the package and every module read it from here)."""
-__version__ = "0.1.0"
