@@ -33,6 +33,8 @@ from scipy.sparse.linalg import eigsh
 
 __all__ = [
     "symmetrize",
+    "normalized_affinity",
+    "top_eigen",
     "spectral_embedding",
     "spectral_partition",
     "eigengap_k",
@@ -134,8 +136,9 @@ def symmetrize(T) -> sp.csr_array:
 # --------------------------------------------------------------------------
 # 2. spectral clustering (Ng, Jordan & Weiss 2002)
 # --------------------------------------------------------------------------
-def _normalized_affinity(W: sp.csr_array) -> tuple[sp.csr_array, np.ndarray]:
-    """``D^-1/2 W D^-1/2`` restricted to nodes of positive degree, and their index."""
+def normalized_affinity(W: sp.csr_array) -> tuple[sp.csr_array, np.ndarray]:
+    """``D^-1/2 W D^-1/2`` restricted to nodes of positive degree, and their index (the matrix
+    whose top eigenvectors :func:`spectral_embedding` and :func:`eigengap_k` read)."""
     deg = np.asarray(W.sum(axis=1)).ravel()
     active = np.flatnonzero(deg > 0)
     Wa = W[active][:, active] if active.size < W.shape[0] else W
@@ -145,8 +148,10 @@ def _normalized_affinity(W: sp.csr_array) -> tuple[sp.csr_array, np.ndarray]:
     return Wa, active
 
 
-def _top_eigen(S: sp.csr_array, k: int, rng: np.random.Generator, tol: float):
-    """Largest-algebraic ``k`` eigenpairs of symmetric ``S``, descending."""
+def top_eigen(S: sp.csr_array, k: int, rng: np.random.Generator,
+              tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Largest-algebraic ``k`` eigenpairs of symmetric ``S``, descending: dense ``eigh`` on small
+    problems, else ``eigsh`` from a ``v0`` drawn from ``rng`` (so results repeat per seed)."""
     m = S.shape[0]
     if m < DENSE_EIGH_MAX_N or k >= m - 1:
         vals, vecs = np.linalg.eigh(S.toarray())
@@ -172,10 +177,10 @@ def spectral_embedding(A, k: int, seed: int, tol: float = 1e-6) -> np.ndarray:
     n = W.shape[0]
     if not 1 <= k:
         raise ValueError(f"k must be >= 1, got {k}")
-    S, active = _normalized_affinity(W)
+    S, active = normalized_affinity(W)
     if k > active.size:
         raise ValueError(f"k={k} exceeds the {active.size} nodes of positive degree")
-    _, vecs = _top_eigen(S, k, np.random.default_rng(seed), tol)
+    _, vecs = top_eigen(S, k, np.random.default_rng(seed), tol)
     vecs /= np.linalg.norm(vecs, axis=1, keepdims=True)
     U = np.zeros((n, k))
     U[active] = vecs
@@ -247,11 +252,11 @@ def eigengap_k(A, k_max: int, seed: int, tol: float = 1e-6) -> int:
     if k_max < 1:
         raise ValueError(f"k_max must be >= 1, got {k_max}")
     W = symmetrize(A)
-    S, active = _normalized_affinity(W)
+    S, active = normalized_affinity(W)
     m = min(k_max + 1, active.size)
     if m < 2:
         return 1
-    vals, _ = _top_eigen(S, m, np.random.default_rng(seed), tol)
+    vals, _ = top_eigen(S, m, np.random.default_rng(seed), tol)
     return int(np.argmax(-np.diff(vals)) + 1)
 
 

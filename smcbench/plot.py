@@ -621,9 +621,9 @@ def _laplacian_spectrum(A, n: int, seed: int) -> np.ndarray:
     """The ``n`` smallest eigenvalues of ``I - D^-1/2 W D^-1/2``, ``W = symmetrize(A)``, over
     the nodes of positive degree: one minus the top eigenvalues ``partition.eigengap_k`` reads,
     computed by the same helpers with the same seed and tolerance."""
-    from .partition import _normalized_affinity, _top_eigen, symmetrize
-    S, active = _normalized_affinity(symmetrize(A))
-    vals, _ = _top_eigen(S, min(n, active.size), np.random.default_rng(seed), 1e-6)
+    from .partition import normalized_affinity, symmetrize, top_eigen
+    S, active = normalized_affinity(symmetrize(A))
+    vals, _ = top_eigen(S, min(n, active.size), np.random.default_rng(seed), 1e-6)
     return 1.0 - vals
 
 
