@@ -227,9 +227,10 @@ def locate(name: str) -> MethodSource:
     return MethodSource(name, target, path, (path, *siblings))
 
 
-#: smcbench modules that do not shape a score: the front ends and renderers
-PRESENTATION_MODULES = ("cli.py", "commands.py", "summary.py", "plot.py", "leaderboard.py",
-                        "export.py", "signing.py", "reproduce.py", "statistics.py", "site.py")
+#: smcbench modules and subpackages that do not shape a score: the front ends and renderers
+PRESENTATION_MODULES = ("cli.py", "commands.py", "summary.py", "plot", "analysis.py",
+                        "leaderboard.py", "export.py", "signing.py", "reproduce.py",
+                        "statistics.py", "site.py")
 
 
 def _package_dir() -> Path:
@@ -247,8 +248,7 @@ def scorer_files() -> list[Path]:
     evaluator, the sandbox, the worlds, the toolkit, the logs reader included)."""
     pkg = _package_dir()
     return sorted(p for p in pkg.rglob("*.py")
-                  if not (p.parent == pkg and p.name in PRESENTATION_MODULES)
-                  and p.relative_to(pkg).parts[0] not in NOT_SCORER_PACKAGES
+                  if p.relative_to(pkg).parts[0] not in PRESENTATION_MODULES + NOT_SCORER_PACKAGES
                   and "__pycache__" not in p.parts)
 
 

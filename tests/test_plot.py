@@ -10,7 +10,7 @@ import pytest
 pytest.importorskip("matplotlib")
 
 import smcbench  # noqa: E402
-from smcbench import plot  # noqa: E402
+from smcbench import analysis, plot  # noqa: E402
 from smcbench.methods import resolve_class  # noqa: E402
 from smcbench.records import SCHEMA, write_record  # noqa: E402
 
@@ -78,7 +78,7 @@ def test_transition_matrix_objects_and_thumbnail(objects_method, tmp_path):
 def test_subgraph_order_groups_states_by_subgraph(objects_method):
     import scipy.sparse as sp
     T = sp.csr_matrix(objects_method.transition_matrix_)
-    order = plot._subgraph_order(T, objects_method.partition_, T.toarray())
+    order = analysis.subgraph_order(T, objects_method.partition_, T.toarray())
     assert sorted(order.tolist()) == list(range(T.shape[0]))
     assert np.all(np.diff(objects_method.partition_[order]) >= 0)
 
@@ -104,7 +104,7 @@ def test_retina_slices(data, tmp_path):
 def test_retina_conditionals_show_the_shift(data):
     """On noise, the field pair a saccade shifts is a near-identity block, rows are distributions."""
     obs = data["retina-noise"].observations("train")
-    cond, n_per, n_f = plot._retina_conditionals(obs, 10)
+    cond, n_per, n_f = analysis.retina_conditionals(obs, 10)
     assert cond.shape == (8, 40, 40) and n_f == 4 and n_per.sum() > 0
     blocks = cond.reshape(8, 4, 10, 4, 10)
     sums = np.nansum(blocks, axis=4)
@@ -231,12 +231,79 @@ def test_challenge_statistics(tmp_path):
     full = smcbench.load("objects", 0, overrides=SMALL["objects"], root=root)
     local = smcbench.load("objects-local", 0, overrides=SMALL["objects"], root=root)
     noisy = smcbench.load("objects-noisy", 0, overrides=SMALL["objects"], root=root)
-    assert (plot._first_scene_coverage(full)[0] > 0).all()
-    assert 0 < (plot._first_scene_coverage(local)[0] > 0).mean() < 1
-    assert all(v == 1.0 for c, v in plot._known_fraction(full).items() if c > 0)
-    assert max(plot._known_fraction(noisy).values()) == 0.0
-    assert plot._known_fraction(noisy, clean=True)[1] == 1.0
+    assert (analysis.first_scene_coverage(full).visits > 0).all()
+    assert 0 < (analysis.first_scene_coverage(local).visits > 0).mean() < 1
+    assert all(v == 1.0 for c, v in analysis.known_fraction(full).items() if c > 0)
+    assert max(analysis.known_fraction(noisy).values()) == 0.0
+    assert analysis.known_fraction(noisy, clean=True)[1] == 1.0
+    obs = noisy.observations("train")
+    clean = noisy.truth("train").steps["clean_sensor"]
+    assert len(analysis.first_occurrences(obs.sensor)) == len(obs)
+    assert len(analysis.first_occurrences(clean)) < len(obs)
+    assert (analysis.scene_presence(obs.sensor, obs.episode) == 1).all()
+    assert (analysis.scene_presence(clean, obs.episode) > 1).any()
     retina = smcbench.load("retina-noise", 0, overrides=SMALL["retina-noise"], root=root)
-    s = plot._retina_statistics(retina)
-    assert s["accuracy"] == 1.0
-    assert s["ratio"][s["true"]].min() > 0.5 > s["ratio"][~s["true"]].max()
+    s = analysis.retina_statistics(retina)
+    assert s.accuracy == 1.0
+    assert s.ratio[s.true].min() > 0.5 > s.ratio[~s.true].max()
+
+
+# -- the package's layout ------------------------------------------------------------------------
+def test_figures_and_analysis_are_outside_the_scorer_hash():
+    """Redrawing a figure or changing what it computes leaves every record's code hash alone."""
+    from pathlib import Path
+
+    from smcbench.methods import scorer_files
+    pkg = Path(smcbench.__file__).resolve().parent
+    files = set(scorer_files())
+    inside = sorted((pkg / "plot").glob("*.py"))
+    assert pkg / "plot" / "figures.py" in inside
+    assert not files & set(inside)
+    assert pkg / "analysis.py" not in files
+    assert pkg / "partition.py" in files and pkg / "worlds" / "base.py" in files
+
+
+def test_plot_imports_no_private_name_of_another_module():
+    """Helpers shared inside the package are public names of plot.figures (or analysis)."""
+    import ast
+    from pathlib import Path
+    pkg = Path(smcbench.__file__).resolve().parent
+    for path in [*sorted((pkg / "plot").glob("*.py")), pkg / "analysis.py"]:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                private = [a.name for a in node.names if a.name.startswith("_")]
+                assert not private, f"{path.name} imports {private} from {node.module}"
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
+                assert not (node.attr.startswith("_") and not node.attr.startswith("__")
+                            and node.value.id in {"analysis", "graph", "partition"}), \
+                    f"{path.name} uses {node.value.id}.{node.attr}"
+
+
+def test_plot_compares_no_world_name():
+    """What differs per world (the transition matrix's colour-bar label, the truth label) is
+    asked of the world class, so a new world needs no edit here."""
+    import ast
+    from pathlib import Path
+
+    from smcbench.worlds import WORLDS, World
+    assert "transition probability" in WORLDS["wall"].transition_label
+    assert "over scenes" in WORLDS["objects"].transition_label
+    assert WORLDS["retina"].transition_label == World.transition_label
+    pkg = Path(smcbench.__file__).resolve().parent
+    for path in [*sorted((pkg / "plot").glob("*.py")), pkg / "analysis.py"]:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Compare):
+                names = [c.value for c in (node.left, *node.comparators)
+                         if isinstance(c, ast.Constant)]
+                assert not set(names) & set(WORLDS), f"{path.name}:{node.lineno} compares {names}"
+            if isinstance(node, ast.Subscript) and isinstance(node.slice, ast.Constant):
+                assert node.slice.value not in WORLDS, f"{path.name}:{node.lineno}"
+
+
+def test_sweep_curve_and_truth_coverage():
+    curve = analysis.sweep_curve({0.1: [0.5, 0.7], 0.01: [1.0]})
+    assert curve.ratios.tolist() == [0.01, 0.1] and curve.n_seeds == 2
+    assert np.allclose(curve.mean, [1.0, 0.6]) and np.allclose(curve.sd, [0.0, 0.1])
+    cov = analysis.truth_coverage(np.array([0, 0, 2]), np.array([0, 1, 1, 3]), 4)
+    assert cov.train_counts.tolist() == [2, 0, 1, 0] and cov.unseen.tolist() == [0, 1, 0, 1]
+    assert cov.unseen_test == 0.75

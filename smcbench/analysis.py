@@ -1,0 +1,453 @@
+"""The numbers the figures show, computed apart from drawing them (:mod:`smcbench.plot` draws).
+
+Each function takes fitted methods, observations, datasets or result records and returns plain
+arrays, dicts or small named tuples, so the statistics a figure prints can be tested and reused
+without matplotlib.  Nothing here shapes a score: it is presentation, like the figures.
+
+* ordering and matching: :func:`subgraph_order`, :func:`pool_matrix`, :func:`rank_labels`,
+  :func:`order_by_reading`, :func:`match_labels`, :func:`subsample`, :func:`truth_order`;
+* retina: :func:`retina_conditionals`, :func:`abs_correlation`, :func:`retina_statistics`;
+* the difficulty sweep: :func:`sweep_ratio`, :func:`sweep_table`, :func:`sweep_curve`;
+* wall challenges: :func:`wall_states`, :func:`wall_state_blocks`, :func:`truth_coverage`,
+  :func:`laplacian_spectrum`, :func:`unknown_k_cuts`;
+* objects challenges: :func:`first_scene_coverage`, :func:`known_fraction`,
+  :func:`first_occurrences`, :func:`scene_presence`, :func:`recurrence_curve`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+from . import graph, partition
+from .methods import resolve_class
+from .metrics import ari, map_accuracy
+from .records import iter_records
+
+if TYPE_CHECKING:
+    from . import Dataset, Observations
+
+#: dataset names of the difficulty sweep: ``wall-sweep-R`` with R = p_env / p_motor
+SWEEP_PREFIX = "wall-sweep-"
+
+
+# -- ordering and matching -----------------------------------------------------------------------
+def subgraph_order(T: sp.csr_matrix, part: np.ndarray, dense: np.ndarray | None) -> np.ndarray:
+    """States sorted by subgraph; inside a subgraph, by reverse Cuthill-McKee of its links (so
+    chains such as the wall's show as bands; deterministic), or in index order if the block is
+    (nearly) complete and no order would show anything.  ``dense`` is ``T.toarray()`` or None
+    (then each block is densified on its own, up to 4000 states)."""
+    order = []
+    for g in np.unique(part):
+        members = np.flatnonzero(part == g)
+        sub = dense[np.ix_(members, members)] if dense is not None else \
+            T[members][:, members].toarray() if len(members) <= 4000 else None
+        if sub is not None and 0 < np.count_nonzero(sub) < 0.9 * sub.size:
+            link = sp.csr_matrix(np.abs(sub) + np.abs(sub).T)
+            link.sort_indices()
+            members = members[reverse_cuthill_mckee(link, symmetric_mode=True)]
+        order.append(members)
+    return np.concatenate(order) if order else np.zeros(0, np.int64)
+
+
+def pool_matrix(M: np.ndarray, size: int) -> tuple[np.ndarray, int]:
+    """Mean over f x f tiles so that the image has at most ``size`` pixels a side (resampling a
+    matrix of millions of entries in matplotlib is slow); zeros stay zeros. Returns (M, f)."""
+    n = M.shape[0]
+    f = int(np.ceil(n / size))
+    if f <= 1:
+        return M, 1
+    m = int(np.ceil(n / f)) * f
+    padded = np.full((m, m), np.nan)
+    padded[:n, :n] = M
+    tiles = padded.reshape(m // f, f, m // f, f)
+    with np.errstate(invalid="ignore"):
+        return np.nanmean(tiles, axis=(1, 3)), f
+
+
+def rank_labels(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(distinct labels, each label's rank 0..n-1)."""
+    uniq, rank = np.unique(np.asarray(labels), return_inverse=True)
+    return uniq, rank.ravel()
+
+
+def order_by_reading(labels: np.ndarray,
+                     reading: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(distinct labels, each step's label rank, each label's place when the labels are sorted
+    by the mean reading of their unsaturated steps, ties by label): on the wall, neighbouring
+    walls get neighbouring places, nearest first."""
+    uniq, rank = rank_labels(labels)
+    smax = reading.max() if len(reading) else 0.0
+    w = (reading < smax).astype(np.float64)
+    num = np.bincount(rank, weights=reading * w, minlength=len(uniq))
+    den = np.bincount(rank, weights=w, minlength=len(uniq))
+    mean = np.where(den > 0, num / np.maximum(den, 1e-12), np.inf)
+    place = np.empty(len(uniq), np.int64)
+    place[np.lexsort((uniq, mean))] = np.arange(len(uniq))
+    return uniq, rank, place
+
+
+def match_labels(pred: np.ndarray, true: np.ndarray, n_true: int) -> dict[int, int]:
+    """Each predicted label's true class: the one it overlaps most (one-to-one, Hungarian); the
+    labels left over get the indices ``n_true, n_true + 1, ...``."""
+    uniq, rank = rank_labels(pred)
+    table = np.zeros((len(uniq), n_true))
+    np.add.at(table, (rank, true), 1)
+    rows, cols = linear_sum_assignment(-table)
+    out = {int(uniq[r]): int(c) for r, c in zip(rows, cols)}
+    spare = n_true
+    for lab in uniq:
+        if int(lab) not in out:
+            out[int(lab)] = spare
+            spare += 1
+    return out
+
+
+def subsample(n: int, size: int, seed: int = 0) -> np.ndarray:
+    """Sorted indices of ``size`` of ``n`` items drawn without replacement (all if n <= size)."""
+    if n <= size:
+        return np.arange(n)
+    return np.sort(np.random.default_rng(seed).choice(n, size, replace=False))
+
+
+def truth_order(states: np.ndarray, label: np.ndarray, key: np.ndarray,
+                n_states: int) -> tuple[np.ndarray, np.ndarray]:
+    """States sorted by the majority truth label of their steps, then by the mean of ``key``;
+    returns (order, the label of each ordered state; -1 for a state with no step)."""
+    uniq, lab = np.unique(label, return_inverse=True)
+    table = np.zeros((n_states, len(uniq)))
+    np.add.at(table, (states, lab.ravel()), 1)
+    seen = table.sum(axis=1) > 0
+    major = np.where(seen, uniq[table.argmax(axis=1)], -1)
+    n = np.maximum(np.bincount(states, minlength=n_states), 1)
+    mean_key = np.bincount(states, weights=key, minlength=n_states) / n
+    order = np.lexsort((np.arange(n_states), mean_key,
+                        np.where(seen, major, np.iinfo(np.int64).max)))
+    return order, major[order]
+
+
+# -- retina ---------------------------------------------------------------------------------------
+class RetinaConditionals(NamedTuple):
+    """``P(X^b_l | dM_q, X^a_k)`` of a retina split (see :func:`retina_conditionals`)."""
+
+    conditionals: np.ndarray       #: (n_saccades, F*K, F*K); NaN where (a, k) never occurred
+    per_saccade: np.ndarray        #: transitions per saccade
+    n_fields: int
+
+
+def retina_conditionals(obs: Observations, n_codes: int, seed: int = 0) -> RetinaConditionals:
+    """``P(X^b_l | dM_q, X^a_k)`` for every saccade q: rows are (field a, code k) before, columns
+    (field b, code l) after, over a k-means codebook of field contents (codes sorted by
+    brightness) fitted on ``obs``; the field pairs a saccade shifts show as diagonals."""
+    commands = np.asarray(obs.description["commands"])
+    codebook = graph.field_codebook(obs, n_codes, seed=seed)
+    codebook = codebook[np.lexsort((np.arange(len(codebook)), codebook.mean(axis=1)))]
+    codes = graph.encode_fields(obs, codebook)                       # (n, F)
+    i, j = obs.transitions()
+    match = np.all(obs.command[j][:, None, :] == commands[None], axis=2)
+    ok = match.any(axis=1)
+    i, j, sacc = i[ok], j[ok], match[ok].argmax(axis=1)
+    n_f, k = codes.shape[1], len(codebook)
+    before = codes[i] + np.arange(n_f) * k                           # row index (a, k)
+    after = codes[j] + np.arange(n_f) * k                            # column index (b, l)
+    r = np.repeat(before, n_f, axis=1).ravel()                       # every (a, b) pair
+    c = np.tile(after, (1, n_f)).ravel()
+    q = np.repeat(sacc, n_f * n_f)
+    size = n_f * k
+    counts = np.bincount((q * size + r) * size + c, minlength=len(commands) * size * size)
+    counts = counts.reshape(len(commands), size, size).astype(np.float64)
+    blocks = counts.reshape(len(commands), n_f * k, n_f, k)
+    total = blocks.sum(axis=3, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cond = np.where(total > 0, blocks / total, np.nan).reshape(counts.shape)
+    return RetinaConditionals(cond, np.bincount(sacc, minlength=len(commands)), n_f)
+
+
+def abs_correlation(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """|Pearson correlation| of every pixel of ``before`` (n, P) with every pixel of ``after``
+    (n, P'), as a (P, P') matrix; 0 where a pixel is constant."""
+    x = before - before.mean(axis=0)
+    y = after - after.mean(axis=0)
+    norm = np.outer(np.linalg.norm(x, axis=0), np.linalg.norm(y, axis=0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(norm > 0, np.abs(x.T @ y) / norm, 0.0)
+
+
+@dataclass(frozen=True)
+class RetinaStatistics:
+    """What the Spectral baseline sees of a retina dataset's field pairs (train split)."""
+
+    ratio: np.ndarray      #: (Q, F, F) field-pair information / entropy of the target code
+    pixel: np.ndarray      #: (Q, F, F) mean over target pixels of the max |corr| with a source
+    true: np.ndarray       #: (Q, F, F) bool: the true (saccade, source, target) pairs
+    saccade: np.ndarray    #: saccade index of each transition
+    fields: np.ndarray     #: (n, F, P) field contents of every step
+    before: np.ndarray     #: step before each transition
+    after: np.ndarray      #: step after each transition
+    visual_field_map: np.ndarray  #: the world's true map
+    accuracy: float        #: the baseline's visual-field map accuracy
+
+
+def retina_statistics(dataset: Dataset, seed: int = 0) -> RetinaStatistics:
+    """The Spectral baseline's field-pair information on a retina dataset divided by the target
+    code's entropy (graph.visual_field_map accepts a source at 0.5), a pixel-level statistic of
+    the same pairs that ignores the pixel order (mean over the target's pixels of the largest
+    |correlation| with a source pixel, before vs. after the saccade), the true pairs and the
+    baseline's map accuracy."""
+    obs = dataset.observations("train")
+    m = resolve_class("spectral")(seed=seed).fit(obs)
+    info = np.asarray(m.field_information_)                       # (Q, A, B) bits
+    commands = np.asarray(obs.description["commands"])
+    codes = graph.encode_fields(obs, m.codebook_)
+    i, j = obs.transitions()
+    sacc = np.all(obs.command[j][:, None, :] == commands[None], axis=2).argmax(axis=1)
+    n_q, n_f, k = info.shape[0], info.shape[1], len(m.codebook_)
+    ent = np.zeros((n_q, n_f))
+    pixel = np.zeros((n_q, n_f, n_f))
+    fields = graph.field_contents(obs).astype(np.float64)          # (n, F, P)
+    for q in range(n_q):                                          # 8 x 4: a fixed, tiny loop
+        sel = sacc == q
+        before, after = fields[i[sel]], fields[j[sel]]
+        for b in range(n_f):
+            p = np.bincount(codes[j[sel], b], minlength=k) / max(sel.sum(), 1)
+            ent[q, b] = -np.sum(p[p > 0] * np.log2(p[p > 0]))
+            for a in range(n_f):
+                pixel[q, a, b] = abs_correlation(before[:, a], after[:, b]).max(axis=0).mean()
+    vf = np.asarray(dataset.world.visual_field_map())
+    true = np.zeros(info.shape, bool)
+    qq, bb = np.nonzero(vf >= 0)
+    true[qq, vf[qq, bb], bb] = True
+    ratio = info / np.maximum(ent, 1e-12)[:, None, :]
+    return RetinaStatistics(ratio=ratio, pixel=pixel, true=true, saccade=sacc, fields=fields,
+                            before=i, after=j, visual_field_map=vf,
+                            accuracy=float(map_accuracy(m.visual_field_map_, vf)))
+
+
+# -- the difficulty sweep -------------------------------------------------------------------------
+def sweep_ratio(name: str) -> float | None:
+    """R of a ``wall-sweep-R`` dataset name (positive and finite), else None."""
+    if not name.startswith(SWEEP_PREFIX):
+        return None
+    try:
+        r = float(name[len(SWEEP_PREFIX):])
+    except ValueError:
+        return None
+    return r if np.isfinite(r) and r > 0 else None
+
+
+def sweep_table(records_dir: str | Path) -> dict[str, dict[float, list[float]]]:
+    """method label -> R -> ARIs of the ok known-k ``wall-sweep-R`` records under a folder.
+
+    Labels shared by records with different hyper-parameters get the parameters appended.
+    """
+    rows = []
+    for _, rec in iter_records(Path(records_dir)):
+        if rec.get("status") != "ok" or rec.get("track") != "known-k":
+            continue
+        r = sweep_ratio(str(rec["dataset"].get("name", "")))
+        ari_ = (rec.get("metrics") or {}).get("ari")
+        if r is None or ari_ is None:
+            continue
+        m = rec["method"]
+        rows.append((str(m.get("label") or m.get("name")), m.get("params") or {}, r, float(ari_)))
+    params_of: dict[str, set] = {}
+    for label, params, _, _ in rows:
+        params_of.setdefault(label, set()).add(repr(sorted(params.items())))
+    table: dict[str, dict[float, list[float]]] = {}
+    for label, params, r, ari_ in rows:
+        if len(params_of[label]) > 1 and params:
+            label = f"{label} ({', '.join(f'{k}={v}' for k, v in sorted(params.items()))})"
+        table.setdefault(label, {}).setdefault(r, []).append(ari_)
+    return table
+
+
+class SweepCurve(NamedTuple):
+    """One method's line of the difficulty sweep."""
+
+    ratios: np.ndarray     #: R, ascending
+    mean: np.ndarray       #: mean ARI over seeds at each R
+    sd: np.ndarray         #: standard deviation over seeds at each R
+    n_seeds: int           #: the most seeds at any R
+
+
+def sweep_curve(aris: dict[float, list[float]]) -> SweepCurve:
+    """Mean and s.d. over seeds of one method's ARIs per R (one entry of :func:`sweep_table`)."""
+    rs = np.array(sorted(aris))
+    vals = [np.asarray(aris[r]) for r in rs]
+    return SweepCurve(rs, np.array([v.mean() for v in vals]), np.array([v.std() for v in vals]),
+                      max(len(v) for v in vals))
+
+
+# -- the wall challenges --------------------------------------------------------------------------
+def wall_states(obs: Observations, n_states: int, seed: int) -> tuple[Any, sp.csr_matrix]:
+    """The baselines' wall discretisation: k-means states of (sensor, motor) and their counts."""
+    model = graph.KMeansStates(n_states, seed=seed).fit(graph.sensorimotor_features(obs))
+    return model, graph.transition_counts(model.states_, obs.episode, n_states)
+
+
+class StateBlocks(NamedTuple):
+    """The baselines' transition counts on a dataset, states grouped by their true label."""
+
+    truth: np.ndarray      #: the true label of every train step
+    counts: np.ndarray     #: dense (n_states, n_states) counts, rows and columns in truth order
+    block: np.ndarray      #: the majority true label of each ordered state (-1: never visited)
+    nnz: int               #: non-zero counts
+
+
+def wall_state_blocks(dataset: Dataset, n_states: int, seed: int) -> StateBlocks:
+    """k-means states of a wall dataset's train split (:func:`wall_states`) ordered by their
+    majority true label, then by the mean sensor angle of their steps."""
+    obs = dataset.observations("train")
+    truth = np.asarray(dataset.truth("train").steps[dataset.world.truth_label], np.int64)
+    model, C = wall_states(obs, n_states, seed)
+    theta = np.asarray(obs.motor, np.float64).reshape(len(obs), -1)[:, 0]
+    order, block = truth_order(model.states_, truth, theta, n_states)
+    return StateBlocks(truth, C.toarray()[np.ix_(order, order)], block, C.nnz)
+
+
+class TruthCoverage(NamedTuple):
+    """Which true labels a training split visits, and how much of a test split lies elsewhere."""
+
+    train_counts: np.ndarray   #: train steps per label
+    test_counts: np.ndarray    #: test steps per label
+    unseen: np.ndarray         #: bool per label: no train step
+    unseen_test: float         #: fraction of the test steps on an unseen label
+
+
+def truth_coverage(train: np.ndarray, test: np.ndarray, n_labels: int) -> TruthCoverage:
+    """Steps per true label (0..n_labels-1) of a train and a test split, and the fraction of
+    test steps whose label the train split never visits."""
+    train_counts = np.bincount(train, minlength=n_labels)
+    test_counts = np.bincount(test, minlength=n_labels)
+    unseen = train_counts == 0
+    return TruthCoverage(train_counts, test_counts, unseen,
+                         float(test_counts[unseen].sum() / max(test_counts.sum(), 1)))
+
+
+def laplacian_spectrum(A: Any, n: int, seed: int) -> np.ndarray:
+    """The ``n`` smallest eigenvalues of ``I - D^-1/2 W D^-1/2``, ``W = symmetrize(A)``, over
+    the nodes of positive degree: one minus the top eigenvalues ``partition.eigengap_k`` reads,
+    computed by the same helpers with the same seed and tolerance."""
+    S, active = partition.normalized_affinity(partition.symmetrize(A))
+    vals, _ = partition.top_eigen(S, min(n, active.size), np.random.default_rng(seed), 1e-6)
+    return 1.0 - vals
+
+
+@dataclass(frozen=True)
+class UnknownKCuts:
+    """The baselines' graph of a wall dataset cut three ways (see :func:`unknown_k_cuts`)."""
+
+    n_nodes: int           #: states of the graph
+    true_k: int            #: the world's number of contingencies
+    chosen: int            #: the Spectral baseline's eigengap choice of k
+    spectrum: np.ndarray   #: the smallest normalised-Laplacian eigenvalues, ascending
+    gaps: np.ndarray       #: ``gaps[i - 1] = spectrum[i] - spectrum[i - 1]``
+    names: tuple[str, ...]  #: the three cuts
+    scores: tuple[float, ...]  #: train ARI of each cut vs. the true label
+    groups: tuple[int, ...]    #: groups of each cut
+
+
+def unknown_k_cuts(dataset: Dataset, n_states: int, k_max: int, seed: int) -> UnknownKCuts:
+    """The Spectral baseline with eigengap k on a wall dataset's train split, the spectrum it
+    reads, and its graph cut by eigengap-Spectral, Spectral told the true k and modularity
+    (resolution 1, the Modularity baseline's unknown-k rule): train ARI and groups of each."""
+    obs = dataset.observations("train")
+    truth = np.asarray(dataset.truth("train").steps[dataset.world.truth_label], np.int64)
+    true_k = int(dataset.world.n_contingencies)
+    m = resolve_class("spectral")(seed=seed, n_contingencies=None, n_states=n_states,
+                                  k_max=k_max).fit(obs)
+    A, states, chosen = m.affinity_, m.states_model_.states_, int(m.k_)
+    k_used = min(k_max, A.shape[0] - 2)
+    lap = laplacian_spectrum(A, k_used + 1, seed)
+    mod = partition.modularity_partition(A, seed)
+    told = partition.spectral_partition(A, true_k, seed)
+    cuts = [("Spectral, eigengap k", m.partition_), (f"Spectral, told k = {true_k}", told),
+            ("Modularity (resolution 1)", mod)]
+    return UnknownKCuts(n_nodes=A.shape[0], true_k=true_k, chosen=chosen, spectrum=lap,
+                        gaps=np.diff(lap), names=tuple(name for name, _ in cuts),
+                        scores=tuple(ari(truth, lab[states]) for _, lab in cuts),
+                        groups=tuple(int(lab.max()) + 1 for _, lab in cuts))
+
+
+# -- the objects challenges -----------------------------------------------------------------------
+class SceneCoverage(NamedTuple):
+    """Where the first train scene of an objects dataset puts the sensor."""
+
+    visits: np.ndarray             #: (n_pos, n_pos) visits per sensor position (row y, column x)
+    owner: np.ndarray              #: (grid, grid) the scene's owner map (0 background)
+    cover: dict[int, float]        #: per class, the visited fraction of its whole-patch positions
+    n_steps: int                   #: steps of the scene
+
+
+def first_scene_coverage(dataset: Dataset) -> SceneCoverage:
+    """Visits per sensor position of the first train scene, the scene's owner map, and per class
+    the fraction of the positions whose whole patch lies on that class that the scene visits
+    (the baselines' differential method keeps only that scene's patches as states)."""
+    world = dataset.world
+    g, size = int(world.grid), int(getattr(world, "sensor_size", 3))
+    obs = dataset.observations("train")
+    first = obs.episode == obs.episode[0]
+    xy = np.rint(np.asarray(obs.motor)[first]).astype(np.int64)
+    n_pos = g - size + 1
+    visits = np.zeros((n_pos, n_pos), np.int64)
+    np.add.at(visits, (xy[:, 1], xy[:, 0]), 1)
+    owner = np.asarray(dataset.truth("train").episodes["owner"][0], np.int64).reshape(g, g)
+    win = sliding_window_view(owner, (size, size)).reshape(n_pos, n_pos, -1)
+    cls = np.where((win == win[..., :1]).all(axis=-1), win[..., 0], -1)
+    cover = {int(c): float((visits[cls == c] > 0).mean()) for c in np.unique(cls) if c >= 0}
+    return SceneCoverage(visits, owner, cover, int(first.sum()))
+
+
+def known_fraction(dataset: Dataset, split: str = "test", clean: bool = False) -> dict[int, float]:
+    """Per true patch class, the fraction of the split's steps whose reading is a state of the
+    first train scene (exact patch identity, graph.PatchStates, as the baselines); ``clean``
+    reads the hidden noise-free readings of a noisy dataset instead of the sensor."""
+    obs = dataset.observations("train")
+    first = obs.episode == obs.episode[0]
+    ref = dataset.truth("train").steps["clean_sensor"] if clean else obs.sensor
+    model = graph.PatchStates().fit(np.asarray(ref)[first])
+    truth = dataset.truth(split).steps
+    sensor = truth["clean_sensor"] if clean else dataset.observations(split).sensor
+    states = model.transform(np.asarray(sensor))
+    patch = np.asarray(truth["patch"], np.int64)
+    return {int(c): float((states[patch == c] >= 0).mean()) for c in np.unique(patch) if c >= 0}
+
+
+def first_occurrences(sensor: np.ndarray) -> np.ndarray:
+    """The step of the first occurrence of each distinct reading (exact identity), ascending:
+    its i-th entry is when the i-th state appears."""
+    states = graph.PatchStates().fit(np.ascontiguousarray(sensor)).states_
+    return np.sort(np.unique(states, return_index=True)[1])
+
+
+def scene_presence(sensor: np.ndarray, episode: np.ndarray) -> np.ndarray:
+    """For each state of the first scene (exact readings, graph.PatchStates), in how many
+    scenes (episodes) it occurs."""
+    sensor = np.ascontiguousarray(sensor)
+    model = graph.PatchStates().fit(sensor[episode == episode[0]])
+    states = model.transform(sensor)
+    ok = states >= 0
+    pairs = np.unique(np.column_stack([states[ok], episode[ok]]), axis=0)
+    return np.bincount(pairs[:, 0], minlength=model.n_states)
+
+
+def recurrence_curve(presence: np.ndarray, n_scenes: int) -> tuple[np.ndarray, np.ndarray]:
+    """(n = 1..n_scenes, the fraction of states seen in at least n scenes)."""
+    at_least = np.arange(1, n_scenes + 1)
+    return at_least, (presence[None, :] >= at_least[:, None]).mean(axis=1)
+
+
+__all__ = ["SWEEP_PREFIX", "subgraph_order", "pool_matrix", "rank_labels", "order_by_reading",
+           "match_labels", "subsample", "truth_order", "RetinaConditionals",
+           "retina_conditionals", "abs_correlation", "RetinaStatistics", "retina_statistics",
+           "sweep_ratio", "sweep_table", "SweepCurve", "sweep_curve", "wall_states",
+           "StateBlocks", "wall_state_blocks", "TruthCoverage", "truth_coverage",
+           "laplacian_spectrum", "UnknownKCuts", "unknown_k_cuts", "SceneCoverage",
+           "first_scene_coverage", "known_fraction", "first_occurrences", "scene_presence",
+           "recurrence_curve"]
