@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -285,7 +285,8 @@ def sweep_curve(aris: dict[float, list[float]]) -> SweepCurve:
 
 
 # -- the wall challenges --------------------------------------------------------------------------
-def wall_states(obs: Observations, n_states: int, seed: int) -> tuple[Any, sp.csr_matrix]:
+def wall_states(obs: Observations, n_states: int,
+                seed: int) -> tuple[graph.KMeansStates, sp.csr_matrix]:
     """The baselines' wall discretisation: k-means states of (sensor, motor) and their counts."""
     model = graph.KMeansStates(n_states, seed=seed).fit(graph.sensorimotor_features(obs))
     return model, graph.transition_counts(model.states_, obs.episode, n_states)
@@ -330,7 +331,8 @@ def truth_coverage(train: np.ndarray, test: np.ndarray, n_labels: int) -> TruthC
                          float(test_counts[unseen].sum() / max(test_counts.sum(), 1)))
 
 
-def laplacian_spectrum(A: Any, n: int, seed: int) -> np.ndarray:
+def laplacian_spectrum(A: sp.sparray | sp.spmatrix | np.ndarray, n: int,
+                       seed: int) -> np.ndarray:
     """The ``n`` smallest eigenvalues of ``I - D^-1/2 W D^-1/2``, ``W = symmetrize(A)``, over
     the nodes of positive degree: one minus the top eigenvalues ``partition.eigengap_k`` reads,
     computed by the same helpers with the same seed and tolerance."""

@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Iterator, Literal
 
 import numpy as np
 
@@ -41,7 +41,8 @@ def require_matplotlib() -> Any:
 
 
 @contextmanager
-def figure(figsize: tuple[float, float], layout: str | None = None) -> Iterator[Any]:
+def figure(figsize: tuple[float, float],
+           layout: Literal["constrained", "tight"] | None = None) -> Iterator[Any]:
     """A pyplot-free Agg figure drawn under matplotlib's default style plus :data:`STYLE`."""
     mpl = require_matplotlib()
     from matplotlib.backends.backend_agg import FigureCanvasAgg
