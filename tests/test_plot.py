@@ -263,41 +263,13 @@ def test_figures_and_analysis_are_outside_the_scorer_hash():
     assert pkg / "partition.py" in files and pkg / "worlds" / "base.py" in files
 
 
-def test_plot_imports_no_private_name_of_another_module():
-    """Helpers shared inside the package are public names of plot.figures (or analysis)."""
-    import ast
-    from pathlib import Path
-    pkg = Path(smcbench.__file__).resolve().parent
-    for path in [*sorted((pkg / "plot").glob("*.py")), pkg / "analysis.py"]:
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.ImportFrom):
-                private = [a.name for a in node.names if a.name.startswith("_")]
-                assert not private, f"{path.name} imports {private} from {node.module}"
-            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
-                assert not (node.attr.startswith("_") and not node.attr.startswith("__")
-                            and node.value.id in {"analysis", "graph", "partition"}), \
-                    f"{path.name} uses {node.value.id}.{node.attr}"
-
-
-def test_plot_compares_no_world_name():
-    """What differs per world (the transition matrix's colour-bar label, the truth label) is
-    asked of the world class, so a new world needs no edit here."""
-    import ast
-    from pathlib import Path
-
+def test_the_transition_matrix_label_is_the_worlds():
+    """The colour-bar label is asked of the world class (tests/test_architecture.py checks that
+    no world's name is compared here)."""
     from smcbench.worlds import WORLDS, World
     assert "transition probability" in WORLDS["wall"].transition_label
     assert "over scenes" in WORLDS["objects"].transition_label
     assert WORLDS["retina"].transition_label == World.transition_label
-    pkg = Path(smcbench.__file__).resolve().parent
-    for path in [*sorted((pkg / "plot").glob("*.py")), pkg / "analysis.py"]:
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.Compare):
-                names = [c.value for c in (node.left, *node.comparators)
-                         if isinstance(c, ast.Constant)]
-                assert not set(names) & set(WORLDS), f"{path.name}:{node.lineno} compares {names}"
-            if isinstance(node, ast.Subscript) and isinstance(node.slice, ast.Constant):
-                assert node.slice.value not in WORLDS, f"{path.name}:{node.lineno}"
 
 
 def test_sweep_curve_and_truth_coverage():
