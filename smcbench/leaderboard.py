@@ -553,7 +553,7 @@ def headline(records: list[dict], verified: Callable[[dict], bool] = _never,
                                            BASELINE_ORDER.index(first[k].label)
                                            if first[k].label in BASELINE_ORDER else 99,
                                            first[k].label, first[k].verified, k))
-    head = ["method"] + [f"{n} {'VF acc' if n.startswith('retina') else 'ARI'}" for n in names]
+    head = ["method"] + [f"{n} {WORLDS[_world(n)].headline_title}" for n in names]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for k in order:
         cells = [texts[k]]

@@ -235,11 +235,11 @@ def test_a_private_instance_has_no_truth_until_every_track_has_run(monkeypatch):
     """The instance is simulated once for the method's inputs (truth dropped) and again for
     the truth only after the method's runs of every track are in."""
     import smcbench.dataset as dataset
-    import smcbench.evaluate as evaluate
+    import smcbench.evaluation.run as run
     events = []
-    real_sim, real_run = dataset.simulate, evaluate.run_method
+    real_sim, real_run = dataset.simulate, run.run_method
     monkeypatch.setattr(dataset, "simulate", lambda *a, **k: events.append("simulate") or real_sim(*a, **k))
-    monkeypatch.setattr(evaluate, "run_method", lambda *a, **k: events.append("run") or real_run(*a, **k))
+    monkeypatch.setattr(run, "run_method", lambda *a, **k: events.append("run") or real_run(*a, **k))
     task = _task(f"{BAD}:Good", private=True, content_sha256=None)
     task["tracks"] = ["known-k", "unknown-k"]
     recs = tk.run_task(task)
