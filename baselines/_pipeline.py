@@ -21,6 +21,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from smcbench import graph
+from smcbench.states import KMeansStates, PatchStates, encode_fields, field_codebook, sensorimotor_features
 
 
 FORMS = ("continuous", "patches", "fields")
@@ -67,7 +68,7 @@ class Pipeline:
 
     def predict(self, obs) -> np.ndarray:
         if self.form_ == "continuous":
-            states = self.states_model_.transform(graph.sensorimotor_features(obs))
+            states = self.states_model_.transform(sensorimotor_features(obs))
             return graph.labels_from_partition(states, self.partition_, self.fallback_)
         if self.form_ == "patches":
             states = self.states_model_.transform(obs.sensor)
@@ -79,7 +80,7 @@ class Pipeline:
 
     # -- forms ------------------------------------------------------------------------------------
     def _fit_continuous(self, obs) -> None:
-        model = graph.KMeansStates(self.n_states, seed=self.seed).fit(graph.sensorimotor_features(obs))
+        model = KMeansStates(self.n_states, seed=self.seed).fit(sensorimotor_features(obs))
         counts = graph.transition_counts(model.states_, obs.episode, self.n_states)
         self.transition_matrix_ = graph.row_normalize(counts)
         self.affinity_ = graph.symmetrize(self.transition_matrix_)
@@ -90,7 +91,7 @@ class Pipeline:
 
     def _fit_patches(self, obs) -> None:
         first = obs.episode == obs.episode[0]
-        model = graph.PatchStates(salient=self.salient).fit(obs.sensor[first])
+        model = PatchStates(salient=self.salient).fit(obs.sensor[first])
         states = model.transform(obs.sensor)
         recur, presence = graph.recurrence_counts(states, obs.motor, obs.episode, model.n_states)
         n_scenes = np.unique(obs.episode).size
@@ -106,8 +107,8 @@ class Pipeline:
 
     def _fit_fields(self, obs) -> None:
         commands = np.asarray(obs.description["commands"])
-        self.codebook_ = graph.field_codebook(obs, self.n_codes, seed=self.seed)
-        codes = graph.encode_fields(obs, self.codebook_)
+        self.codebook_ = field_codebook(obs, self.n_codes, seed=self.seed)
+        codes = encode_fields(obs, self.codebook_)
         i, j = obs.transitions()
         sacc = np.all(obs.command[j][:, None, :] == commands[None], axis=2).argmax(axis=1)
         pairs = np.stack([codes[i], codes[j]], axis=1)           # (n, 2, n_fields)

@@ -96,6 +96,7 @@ def _worker(job: dict) -> dict:
     from threadpoolctl import threadpool_limits
 
     from smcbench import graph
+    from smcbench.states import MiniBatchStates
 
     import sklearn.cluster  # noqa: F401  (k-means++ init) imported before any clock starts
 
@@ -104,7 +105,7 @@ def _worker(job: dict) -> dict:
     n, k = job["n"], job["k"]
     res = {"gen_peak_mb": _status("VmHWM")}
     if job["kind"] == "pipeline":
-        ms, res["a"] = _stage(lambda: graph.MiniBatchStates(k, seed=0, workers=job["workers"]).fit(x))
+        ms, res["a"] = _stage(lambda: MiniBatchStates(k, seed=0, workers=job["workers"]).fit(x))
         res["n_iter"], res["inertia"] = ms.n_iter_, ms.inertia_ / n
         C, res["b"] = _stage(lambda: graph.transition_counts(ms.states_, episode, k))
         W, res["c"] = _stage(lambda: graph.symmetrize(graph.row_normalize(C)))
@@ -122,7 +123,7 @@ def _worker(job: dict) -> dict:
             return float(np.einsum("ij,ij->", d, d)) / n, m.n_iter_
         (res["inertia"], res["n_iter"]), res["a"] = _stage(run)
     else:                                                   # ours with a given init
-        ms, res["a"] = _stage(lambda: graph.MiniBatchStates(
+        ms, res["a"] = _stage(lambda: MiniBatchStates(
             k, seed=0, workers=job["workers"], init=job["kind"]).fit(x))
         res["n_iter"], res["inertia"] = ms.n_iter_, ms.inertia_ / n
     return res

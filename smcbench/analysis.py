@@ -26,6 +26,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from . import graph, partition
+from .states import KMeansStates, PatchStates, encode_fields, field_codebook, field_contents, sensorimotor_features
 from .methods import resolve_class
 from .metrics import ari, map_accuracy
 from .records import iter_records
@@ -146,9 +147,9 @@ def retina_conditionals(obs: Observations, n_codes: int, seed: int = 0) -> Retin
     (field b, code l) after, over a k-means codebook of field contents (codes sorted by
     brightness) fitted on ``obs``; the field pairs a saccade shifts show as diagonals."""
     commands = np.asarray(obs.description["commands"])
-    codebook = graph.field_codebook(obs, n_codes, seed=seed)
+    codebook = field_codebook(obs, n_codes, seed=seed)
     codebook = codebook[np.lexsort((np.arange(len(codebook)), codebook.mean(axis=1)))]
-    codes = graph.encode_fields(obs, codebook)                       # (n, F)
+    codes = encode_fields(obs, codebook)                       # (n, F)
     i, j = obs.transitions()
     match = np.all(obs.command[j][:, None, :] == commands[None], axis=2)
     ok = match.any(axis=1)
@@ -204,13 +205,13 @@ def retina_statistics(dataset: Dataset, seed: int = 0) -> RetinaStatistics:
     m = resolve_class("spectral")(seed=seed).fit(obs)
     info = np.asarray(m.field_information_)                       # (Q, A, B) bits
     commands = np.asarray(obs.description["commands"])
-    codes = graph.encode_fields(obs, m.codebook_)
+    codes = encode_fields(obs, m.codebook_)
     i, j = obs.transitions()
     sacc = np.all(obs.command[j][:, None, :] == commands[None], axis=2).argmax(axis=1)
     n_q, n_f, k = info.shape[0], info.shape[1], len(m.codebook_)
     ent = np.zeros((n_q, n_f))
     pixel = np.zeros((n_q, n_f, n_f))
-    fields = graph.field_contents(obs).astype(np.float64)          # (n, F, P)
+    fields = field_contents(obs).astype(np.float64)          # (n, F, P)
     for q in range(n_q):                                          # 8 x 4: a fixed, tiny loop
         sel = sacc == q
         before, after = fields[i[sel]], fields[j[sel]]
@@ -286,9 +287,9 @@ def sweep_curve(aris: dict[float, list[float]]) -> SweepCurve:
 
 # -- the wall challenges --------------------------------------------------------------------------
 def wall_states(obs: Observations, n_states: int,
-                seed: int) -> tuple[graph.KMeansStates, sp.csr_matrix]:
+                seed: int) -> tuple[KMeansStates, sp.csr_matrix]:
     """The baselines' wall discretisation: k-means states of (sensor, motor) and their counts."""
-    model = graph.KMeansStates(n_states, seed=seed).fit(graph.sensorimotor_features(obs))
+    model = KMeansStates(n_states, seed=seed).fit(sensorimotor_features(obs))
     return model, graph.transition_counts(model.states_, obs.episode, n_states)
 
 
@@ -408,12 +409,12 @@ def first_scene_coverage(dataset: Dataset) -> SceneCoverage:
 
 def known_fraction(dataset: Dataset, split: str = "test", clean: bool = False) -> dict[int, float]:
     """Per true patch class, the fraction of the split's steps whose reading is a state of the
-    first train scene (exact patch identity, graph.PatchStates, as the baselines); ``clean``
+    first train scene (exact patch identity, PatchStates, as the baselines); ``clean``
     reads the hidden noise-free readings of a noisy dataset instead of the sensor."""
     obs = dataset.observations("train")
     first = obs.episode == obs.episode[0]
     ref = dataset.truth("train").steps["clean_sensor"] if clean else obs.sensor
-    model = graph.PatchStates().fit(np.asarray(ref)[first])
+    model = PatchStates().fit(np.asarray(ref)[first])
     truth = dataset.truth(split).steps
     sensor = truth["clean_sensor"] if clean else dataset.observations(split).sensor
     states = model.transform(np.asarray(sensor))
@@ -424,15 +425,15 @@ def known_fraction(dataset: Dataset, split: str = "test", clean: bool = False) -
 def first_occurrences(sensor: np.ndarray) -> np.ndarray:
     """The step of the first occurrence of each distinct reading (exact identity), ascending:
     its i-th entry is when the i-th state appears."""
-    states = graph.PatchStates().fit(np.ascontiguousarray(sensor)).states_
+    states = PatchStates().fit(np.ascontiguousarray(sensor)).states_
     return np.sort(np.unique(states, return_index=True)[1])
 
 
 def scene_presence(sensor: np.ndarray, episode: np.ndarray) -> np.ndarray:
-    """For each state of the first scene (exact readings, graph.PatchStates), in how many
+    """For each state of the first scene (exact readings, PatchStates), in how many
     scenes (episodes) it occurs."""
     sensor = np.ascontiguousarray(sensor)
-    model = graph.PatchStates().fit(sensor[episode == episode[0]])
+    model = PatchStates().fit(sensor[episode == episode[0]])
     states = model.transform(sensor)
     ok = states >= 0
     pairs = np.unique(np.column_stack([states[ok], episode[ok]]), axis=0)

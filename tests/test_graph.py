@@ -5,6 +5,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from smcbench import graph
+from smcbench.states import PatchStates
 
 
 def test_transition_counts_stay_within_episodes_and_skip_unknown_states():
@@ -33,12 +34,12 @@ def test_patch_states_identity_and_unseen():
     rng = np.random.default_rng(0)
     sensor = rng.random((50, 9)).astype(np.float32)
     data = np.concatenate([sensor, sensor[:10]])
-    ps = graph.PatchStates().fit(data)
+    ps = PatchStates().fit(data)
     assert ps.n_states == 50
     assert (ps.states_[50:] == ps.states_[:10]).all()
     new = rng.random((3, 9)).astype(np.float32)
     assert (ps.transform(np.concatenate([sensor[:2], new])) == np.r_[ps.states_[:2], -1, -1, -1]).all()
-    salient = graph.PatchStates(salient=0.1).fit(sensor)
+    salient = PatchStates(salient=0.1).fit(sensor)
     assert salient.n_states == 5 and (salient.states_ >= 0).sum() == 5
 
 

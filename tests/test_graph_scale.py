@@ -1,11 +1,11 @@
-"""The scalable discretiser (graph.MiniBatchStates) on small known inputs."""
+"""The scalable discretiser (MiniBatchStates) on small known inputs."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from sklearn.metrics import adjusted_rand_score
 
-from smcbench import graph
+from smcbench.states import KMeansStates, MiniBatchStates
 
 
 def blobs(n_per: int, centres: np.ndarray, sd: float, seed: int):
@@ -26,11 +26,11 @@ def test_recovers_well_separated_blobs_and_labels_unseen_rows():
     centres = np.array([[0.0, 0.0], [10.0, 0.0], [0.0, 10.0], [10.0, 10.0], [5.0, 20.0]])
     x, truth = blobs(400, centres, 0.5, seed=1)
     for init in ("k-means++", "random"):
-        ms = graph.MiniBatchStates(n_states=5, seed=0, init=init, min_sample=500).fit(x)
+        ms = MiniBatchStates(n_states=5, seed=0, init=init, min_sample=500).fit(x)
         assert ms.states_.dtype == np.int64 and ms.states_.shape == (len(x),)
         if init == "k-means++":
             assert adjusted_rand_score(truth, ms.states_) > 0.99
-    ms = graph.MiniBatchStates(n_states=5, seed=0).fit(x)
+    ms = MiniBatchStates(n_states=5, seed=0).fit(x)
     new, new_truth = blobs(50, centres, 0.5, seed=2)             # rows never seen in fit
     pred = ms.transform(new)
     assert pred.dtype == np.int64
@@ -40,10 +40,10 @@ def test_recovers_well_separated_blobs_and_labels_unseen_rows():
 
 def test_many_states_follow_the_data_nearly_as_well_as_kmeans():
     x = wall_like(20_000, seed=3)
-    km = graph.KMeansStates(n_states=200, seed=0).fit(x)
+    km = KMeansStates(n_states=200, seed=0).fit(x)
     # measured: k-means++ 1.06x, random 1.21x sklearn KMeans' inertia on these thin manifolds
     for init, ratio in (("k-means++", 1.1), ("random", 1.3)):
-        ms = graph.MiniBatchStates(n_states=200, seed=0, init=init).fit(x)
+        ms = MiniBatchStates(n_states=200, seed=0, init=init).fit(x)
         assert len(np.unique(ms.states_)) == 200                 # no state left empty
         assert ms.inertia_ < ratio * km.kmeans_.inertia_
 
@@ -52,20 +52,20 @@ def test_many_states_follow_the_data_nearly_as_well_as_kmeans():
 def test_deterministic_for_a_seed_whatever_the_threads(init):
     x = wall_like(30_000, seed=4)
     kw = dict(n_states=300, init=init, min_sample=5_000, chunk_size=7_000)
-    a = graph.MiniBatchStates(seed=5, workers=1, **kw).fit(x)
-    b = graph.MiniBatchStates(seed=5, workers=2, **kw).fit(x)
-    c = graph.MiniBatchStates(seed=5, workers=1, **kw).fit(x)
+    a = MiniBatchStates(seed=5, workers=1, **kw).fit(x)
+    b = MiniBatchStates(seed=5, workers=2, **kw).fit(x)
+    c = MiniBatchStates(seed=5, workers=1, **kw).fit(x)
     np.testing.assert_array_equal(a.states_, b.states_)
     np.testing.assert_array_equal(a.states_, c.states_)
     np.testing.assert_array_equal(a.cluster_centers_, b.cluster_centers_)
-    d = graph.MiniBatchStates(seed=6, workers=1, **kw).fit(x)
+    d = MiniBatchStates(seed=6, workers=1, **kw).fit(x)
     assert not np.array_equal(a.cluster_centers_, d.cluster_centers_)
 
 
 def test_chunked_assignment_matches_one_chunk():
     x = wall_like(10_000, seed=7)
-    a = graph.MiniBatchStates(n_states=50, chunk_size=999).fit(x)
-    b = graph.MiniBatchStates(n_states=50, chunk_size=1 << 20).fit(x)
+    a = MiniBatchStates(n_states=50, chunk_size=999).fit(x)
+    b = MiniBatchStates(n_states=50, chunk_size=1 << 20).fit(x)
     np.testing.assert_array_equal(a.states_, b.states_)
     assert a.inertia_ == pytest.approx(b.inertia_, rel=1e-12)
 
@@ -78,27 +78,27 @@ def test_chunked_assignment_matches_one_chunk():
 ])
 def test_fit_rejects_bad_features_by_name(bad, match):
     with pytest.raises(ValueError, match=match):
-        graph.MiniBatchStates(n_states=2).fit(bad)
+        MiniBatchStates(n_states=2).fit(bad)
 
 
 def test_rejects_too_many_states_and_bad_parameters():
     x = np.random.default_rng(0).random((10, 2))
     with pytest.raises(ValueError, match=r"n_states=11 is larger than the number of rows of features \(10\)"):
-        graph.MiniBatchStates(n_states=11).fit(x)
+        MiniBatchStates(n_states=11).fit(x)
     with pytest.raises(ValueError, match="distinct rows"):
-        graph.MiniBatchStates(n_states=3).fit(np.zeros((10, 2)))
+        MiniBatchStates(n_states=3).fit(np.zeros((10, 2)))
     for kw, name in [({"n_states": 0}, "n_states"), ({"workers": 0}, "workers"),
                      ({"init": "kmeans"}, "init"), ({"tol": 1.5}, "tol"),
                      ({"chunk_size": 0}, "chunk_size")]:
         with pytest.raises(ValueError, match=name):
-            graph.MiniBatchStates(**{"n_states": 2, **kw}).fit(x)
+            MiniBatchStates(**{"n_states": 2, **kw}).fit(x)
 
 
 def test_transform_checks_fit_and_columns():
     x = np.random.default_rng(0).random((100, 2))
     with pytest.raises(ValueError, match="not fitted"):
-        graph.MiniBatchStates(n_states=3).transform(x)
-    ms = graph.MiniBatchStates(n_states=3).fit(x)
+        MiniBatchStates(n_states=3).transform(x)
+    ms = MiniBatchStates(n_states=3).fit(x)
     with pytest.raises(ValueError, match="features has 3 columns, the fitted discretiser expects 2"):
         ms.transform(np.zeros((4, 3)))
     with pytest.raises(ValueError, match="features contains NaN"):

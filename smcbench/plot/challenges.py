@@ -225,7 +225,7 @@ def objects_local_challenge(objects: Dataset, local: Dataset, path: str | Path) 
 
 
 def objects_noisy_challenge(noisy: Dataset, path: str | Path) -> Path:
-    """objects-noisy: distinct exact readings (graph.PatchStates' states) against steps for the
+    """objects-noisy: distinct exact readings (PatchStates' states) against steps for the
     noisy sensor and for the clean readings of the same run (hidden ``clean_sensor``); in how
     many train scenes each first-scene state recurs; and per class the fraction of test steps
     whose reading is a first-scene state."""

@@ -211,7 +211,7 @@ def retina_slices(dataset_squares: Dataset, dataset_noise: Dataset, path: str | 
     """For each saccade q, ``P(X^b_l | dM_q, X^a_k)`` over fields x codes (rows: field a and
     code k before, columns: field b and code l after), squares on top, noise below.
 
-    The codebook (``smcbench.graph.field_codebook``, codes sorted by mean brightness) is fitted
+    The codebook (``smcbench.states.field_codebook``, codes sorted by mean brightness) is fitted
     on each dataset's train split; the field pairs that the saccade shifts show as diagonals.
     """
     require_matplotlib()

@@ -301,7 +301,7 @@ def nearest_state(reference: np.ndarray, sensor: np.ndarray, tolerance: float) -
     """The discrete state of each reading among the ``reference`` patches (exact identity, or
     the nearest reference row within ``tolerance``), else -1."""
     if tolerance <= 0:
-        from ..graph import PatchStates
+        from ..states import PatchStates
         return PatchStates().fit(reference).transform(sensor)
     from scipy.spatial import cKDTree
     dist, idx = cKDTree(reference.astype(np.float64)).query(sensor.astype(np.float64),

@@ -181,8 +181,8 @@ class Wall(World):
     def oracle_outputs(self, train, test, train_truth: Mapping[str, np.ndarray],
                        seed: int) -> dict[str, np.ndarray]:
         """Majority truth label of each k-means cell of (sensor, motor), K = 430 as the paper's."""
-        from .. import graph
-        model = graph.KMeansStates(self.oracle_states, seed=seed).fit(
-            graph.sensorimotor_features(train))
-        return majority_outputs(model.states_, model.transform(graph.sensorimotor_features(test)),
+        from ..states import KMeansStates, sensorimotor_features
+        model = KMeansStates(self.oracle_states, seed=seed).fit(
+            sensorimotor_features(train))
+        return majority_outputs(model.states_, model.transform(sensorimotor_features(test)),
                                 np.asarray(train_truth[self.truth_label]), self.oracle_states)
