@@ -228,8 +228,8 @@ def locate(name: str) -> MethodSource:
 
 
 #: smcbench modules that do not shape a score: the front ends and renderers
-PRESENTATION_MODULES = ("cli.py", "commands.py", "summary.py", "plot.py", "leaderboard.py",
-                        "export.py", "signing.py", "reproduce.py", "statistics.py", "site.py")
+PRESENTATION_MODULES = ("cli.py", "describe.py", "plot.py", "leaderboard.py", "export.py",
+                        "signing.py", "reproduce.py", "statistics.py", "site.py")
 
 
 def _package_dir() -> Path:

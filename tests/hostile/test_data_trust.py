@@ -455,7 +455,7 @@ def test_a_malformed_log_with_valid_crcs_is_a_one_line_error_naming_it(wall, cas
               else (lambda topic, text: text))
     with pytest.raises(LogError) as exc:
         r = LogReader(log)
-        from smcbench.summary import log_info
+        from smcbench.describe import log_info
         log_info(log)
         for t in r.topics:
             r.table(t)

@@ -1,16 +1,19 @@
-"""Human-readable summaries: the table of standard datasets, an instance, one log file."""
+"""Plain-text descriptions the command line prints: the standard datasets, one generated
+instance, one MCAP log, and the mean ± std of a set of result records.
+
+Pure functions from data to text, apart from the command line so that tests and notebooks can
+call them without argparse; the modules they read are imported inside them, so that importing
+this module (and ``smcbench --help``) stays fast.
+"""
 from __future__ import annotations
 
 import itertools
 import json
 from pathlib import Path
-
-from .generate import read_manifest
-from .logs import LogReader
-from .spec import resolve, standard_names
+from typing import Any
 
 
-def _k(spec, world) -> str:
+def _known_k(spec: Any, world: Any) -> str:
     """Known-k of a dataset, or the range it is drawn from when it changes with the seed."""
     if spec.per_seed:
         keys = sorted(spec.per_seed)
@@ -23,20 +26,23 @@ def _k(spec, world) -> str:
 
 def datasets_table() -> str:
     """One row per standard dataset: world, version, sizes, known-k, description."""
+    from .spec import resolve, standard_names
     rows = [("name", "world", "version", "train", "test", "k", "description")]
     for name in standard_names():
         spec = resolve(name)
         world = spec.make_world()
         unit = "steps" if spec.world == "wall" else "scenes"
         rows.append((name, spec.world, spec.version, f"{world.split_size('train')} {unit}",
-                     f"{world.split_size('test')} {unit}", _k(spec, world),
+                     f"{world.split_size('test')} {unit}", _known_k(spec, world),
                      spec.description))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
-    lines = ["  ".join(c.ljust(w) for c, w in zip(r[:-1], widths)) + "  " + r[-1] for r in rows]
-    return "\n".join(lines)
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r[:-1], widths)) + "  " + r[-1]
+                     for r in rows)
 
 
 def instance_summary(folder: Path) -> str:
+    """A generated instance in a few lines: name, seed, content hash, each split's size."""
+    from .generate import read_manifest
     m = read_manifest(folder)
     parts = [f"{m['dataset']} v{m['version']} seed {m['seed']}  content {m['content_sha256'][:16]}"]
     for split, info in sorted(m["splits"].items()):
@@ -49,6 +55,8 @@ def instance_summary(folder: Path) -> str:
 
 
 def log_info(path: Path, as_json: bool = False) -> str:
+    """One MCAP log described: split, steps, spec, and each channel's batches and columns."""
+    from .logs import LogReader
     r = LogReader(path)
     info = {"file": str(path), "library": r.library, "split": r.metadata.get("split"),
             "steps": r.n_steps(), "spec": r.spec(),
@@ -63,3 +71,33 @@ def log_info(path: Path, as_json: bool = False) -> str:
         cols = ", ".join(f"{c.name}:{c.dtype}{list(c.shape) if c.shape else ''}" for c in r.columns(t))
         lines.append(f"  {t:<20} {r.message_counts.get(t, 0):>5} batches  {cols}")
     return "\n".join(lines)
+
+
+def _mean_std(values: list[float | None], digits: int = 3) -> str:
+    import numpy as np
+    vals = [v for v in values if v is not None]
+    if not vals:
+        return "-"
+    if len(vals) == 1:
+        return f"{vals[0]:.{digits}f}"
+    return f"{np.mean(vals):.{digits}f} ± {np.std(vals):.{digits}f}"
+
+
+def summary_table(records: list[dict]) -> str:
+    """Mean ± std over seeds per (dataset, track, method) of the main metrics."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in records:
+        groups.setdefault((r["dataset"]["name"], r["track"], r["method"]["label"]), []).append(r)
+    head = ("dataset", "track", "method", "seeds", "ARI", "AMI", "NLL nats", "bits gained",
+            "VF acc", "fit s", "errors")
+    rows = [head]
+    for (ds, track, label), recs in sorted(groups.items()):
+        ok = [r for r in recs if r["status"] == "ok"]
+        get = lambda key: [r["metrics"].get(key) for r in ok]  # noqa: E731
+        rows.append((ds, track, label, str(len(recs)), _mean_std(get("ari")), _mean_std(get("ami")),
+                     _mean_std(get("nll_nats")), _mean_std(get("bits_gained")),
+                     _mean_std(get("visual_field_accuracy")),
+                     _mean_std([r["timing"].get("fit_s") for r in ok], 1),
+                     str(len(recs) - len(ok))))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)
