@@ -40,6 +40,14 @@ def small_instances(tmp_path_factory):
     return out
 
 
+def run_main(capsys, *args: str) -> tuple[int, str, str]:
+    """Run ``smcbench.cli.main`` in this process; return (exit code, stdout, stderr)."""
+    from smcbench.cli import main
+    code = main(list(args))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
 def run_cli(*args: str, env: dict | None = None):
     """Run ``python -m smcbench.cli`` in a subprocess; return the CompletedProcess."""
     import subprocess

@@ -10,7 +10,7 @@ import smcbench
 from smcbench.generate import VerifyError, generate, verify
 from smcbench.spec import SpecError, resolve, standard_names
 
-from conftest import ROOT, SMALL, run_cli
+from conftest import ROOT, SMALL, run_main
 
 
 def test_every_standard_spec_resolves_to_a_valid_world():
@@ -57,7 +57,7 @@ def test_generation_is_deterministic_and_verified(tmp_path):
         json.loads((a / "manifest.json").read_text())["content_sha256"]
 
 
-def test_a_flipped_byte_fails_verify_naming_the_file(small_instances, tmp_path):
+def test_a_flipped_byte_fails_verify_naming_the_file(small_instances, tmp_path, capsys):
     import shutil
     folder = tmp_path / "copy"
     shutil.copytree(small_instances["wall"], folder)
@@ -66,10 +66,10 @@ def test_a_flipped_byte_fails_verify_naming_the_file(small_instances, tmp_path):
     (folder / "test.mcap").write_bytes(bytes(data))
     with pytest.raises(VerifyError, match="test.mcap: SHA-256 does not match"):
         verify(folder)
-    r = run_cli("verify", str(folder))
-    assert r.returncode == 1
-    assert r.stderr.count("\n") == 1 and "test.mcap" in r.stderr and "Traceback" not in r.stderr
-    assert run_cli("verify", str(small_instances["wall"])).returncode == 0
+    code, _, err = run_main(capsys, "verify", str(folder))
+    assert code == 1
+    assert err.count("\n") == 1 and "test.mcap" in err and "Traceback" not in err
+    assert run_main(capsys, "verify", str(small_instances["wall"]))[0] == 0
 
 
 def test_generation_resumes_and_ignores_incomplete_folders(tmp_path):
@@ -128,7 +128,7 @@ def test_load_by_name_generates_into_the_data_folder(tmp_path, monkeypatch):
     assert ds.truth("test").static["visual_field_map"].shape == (8, 4)
 
 
-def test_cli_reports_bad_input_in_one_line(tmp_path):
+def test_cli_reports_bad_input_in_one_line(tmp_path, capsys, monkeypatch):
     cases = [
         (["generate", "nope"], "unknown dataset 'nope'"),
         (["generate", "wall", "--set", "nope=1"], "unknown parameter 'nope'"),
@@ -139,30 +139,31 @@ def test_cli_reports_bad_input_in_one_line(tmp_path):
     ]
     (tmp_path / "junk.mcap").write_text("junk")
     cases.append((["info", str(tmp_path / "junk.mcap")], "junk.mcap: not an MCAP file"))
+    monkeypatch.setenv("SMCBENCH_DATA", str(tmp_path / "data"))
     for args, needle in cases:
-        r = run_cli(*args, env={"SMCBENCH_DATA": str(tmp_path / "data")})
-        assert r.returncode == 1, args
-        assert needle in r.stderr and r.stderr.count("\n") == 1, (args, r.stderr)
+        code, _, err = run_main(capsys, *args)
+        assert code == 1, args
+        assert needle in err and err.count("\n") == 1, (args, err)
     assert not (tmp_path / "data").exists() or not any((tmp_path / "data").iterdir())
 
 
-def test_cli_generate_info_and_export(tmp_path):
+def test_cli_generate_info_and_export(tmp_path, capsys):
     out = tmp_path / "w"
-    r = run_cli("generate", "wall", "--out", str(out), "--quiet",
-                *sum((["--set", f"{k}={v}"] for k, v in SMALL["wall"].items()), []))
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.strip() == str(out)
-    info = run_cli("info", str(out / "test.mcap"))
-    assert "/truth/answers" in info.stdout and "sensor:float64" in info.stdout
-    r = run_cli("export", "--foxglove", str(out / "train.mcap"), str(tmp_path / "fox.mcap"),
-                "--max-steps", "50")
-    assert r.returncode == 0 and "100 per-step messages" in r.stdout
+    code, stdout, err = run_main(capsys, "generate", "wall", "--out", str(out), "--quiet",
+                                 *sum((["--set", f"{k}={v}"] for k, v in SMALL["wall"].items()), []))
+    assert code == 0, err
+    assert stdout.strip() == str(out)
+    _, info, _ = run_main(capsys, "info", str(out / "test.mcap"))
+    assert "/truth/answers" in info and "sensor:float64" in info
+    code, stdout, _ = run_main(capsys, "export", "--foxglove", str(out / "train.mcap"),
+                               str(tmp_path / "fox.mcap"), "--max-steps", "50")
+    assert code == 0 and "100 per-step messages" in stdout
     from mcap.reader import make_reader
     with open(tmp_path / "fox.mcap", "rb") as f:
         msgs = list(make_reader(f).iter_messages(topics=["/obs"]))
     first = json.loads(msgs[0][2].data)
     assert len(msgs) == 50 and set(first) == {"t", "episode", "motor", "command", "sensor"}
-    assert run_cli("datasets").stdout.count("wall-sweep-") == 8
+    assert run_main(capsys, "datasets")[1].count("wall-sweep-") == 8
 
 
 def test_observations_batches_cover_all_rows(small_instances):

@@ -13,7 +13,7 @@ from smcbench.evaluate import evaluate
 from smcbench.evaluation import confinement
 from smcbench.records import RecordError, iter_records, read_record
 
-from conftest import ROOT, SMALL, run_cli
+from conftest import ROOT, SMALL, run_cli, run_main
 
 BAD = str(Path(__file__).with_name("methods_bad.py"))
 DISHONEST = str(Path(__file__).with_name("methods_dishonest.py"))
@@ -183,7 +183,7 @@ def test_record_contents_and_tamper_detection(tmp_path):
         read_record(path)
 
 
-def test_cli_errors_for_evaluate_are_one_line():
+def test_cli_errors_for_evaluate_are_one_line(capsys):
     for args, needle in [
         (["evaluate", "--method", "nothing", "--dataset", "wall"], "method 'nothing'"),
         (["evaluate", "--method", "nope.py:X", "--dataset", "wall"], f"no such file {Path.cwd() / 'nope.py'}"),
@@ -192,8 +192,8 @@ def test_cli_errors_for_evaluate_are_one_line():
         (["evaluate", "--method", "@truth", "--dataset", "mars"], "unknown dataset 'mars'"),
         (["evaluate", "--method", "@truth", "--dataset", "wall", "--param", "k"], "expected key=value"),
     ]:
-        r = run_cli(*args)
-        assert r.returncode == 1 and needle in r.stderr and r.stderr.count("\n") == 1, (args, r.stderr)
+        code, _, err = run_main(capsys, *args)
+        assert code == 1 and needle in err and err.count("\n") == 1, (args, err)
 
 
 def test_an_error_inside_a_library_names_the_users_own_line_and_keeps_the_traceback():

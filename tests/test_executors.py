@@ -23,7 +23,7 @@ from smcbench.records import iter_records, read_record, write_record
 from smcbench.reproduce import reproduce
 from smcbench.spec import resolve
 
-from conftest import SMALL, run_cli
+from conftest import SMALL, run_main
 
 BAD = str(Path(__file__).with_name("methods_bad.py"))
 FAST = {"time_limit_s": 60, "memory_limit_mb": 2048}
@@ -209,16 +209,19 @@ def test_unreachable_scheduler_times_out_in_one_line(monkeypatch):
     assert time.perf_counter() - t0 < 10
 
 
-def test_cli_executor_errors_are_one_line_and_help_documents_the_options():
+def test_cli_executor_errors_are_one_line_and_help_documents_the_options(capsys):
     for args, needle in [
         (["reproduce", "--quick", "--scheduler", "tcp://h:8786"], "--scheduler needs --executor dask"),
         (["evaluate", "--method", "@truth", "--dataset", "wall", "--executor", "dask", "--jobs", "2",
           "--scheduler", "tcp://h:8786"], "--jobs does not apply to --executor dask"),
     ]:
-        r = run_cli(*args)
-        assert r.returncode == 1 and needle in r.stderr and r.stderr.count("\n") == 1, r.stderr
+        code, _, err = run_main(capsys, *args)
+        assert code == 1 and needle in err and err.count("\n") == 1, err
     for command in ("reproduce", "evaluate"):
-        text = run_cli(command, "--help").stdout
+        with pytest.raises(SystemExit) as exc:
+            run_main(capsys, command, "--help")
+        text = capsys.readouterr().out
+        assert exc.value.code == 0
         for option in ("--jobs N", "--executor KIND", "--scheduler ADDRESS", "dask worker"):
             assert option in text, (command, option)
 
