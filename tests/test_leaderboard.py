@@ -1,25 +1,59 @@
 """The leaderboard: rendered from records alone, deterministic, and refusing what it cannot trust."""
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 
 import pytest
 
+from smcbench.evaluate import TRACKS
 from smcbench.leaderboard import LeaderboardError, load_records, render, write_leaderboard
-from smcbench.records import iter_records, seal
+from smcbench.records import SCHEMA, iter_records, seal, validate, write_record
 from smcbench.reproduce import reproduce
+from smcbench.scoring import REFERENCES
+from smcbench.spec import resolve
 
-from conftest import ROOT, run_cli
+from conftest import ROOT, run_main
+
+
+#: the datasets of ``reproduce --quick``: the three worlds, the noise control, two sweep points
+QUICK_DATASETS = ("wall", "objects", "retina", "retina-noise", "wall-sweep-0.1", "wall-sweep-1")
+#: every metric any world's table reads (each record carries them all)
+METRICS = ("ari", "ami", "nll_nats", "bits_gained", "n_excluded", "visual_field_accuracy",
+           "env_predictability_bits")
+
+
+def synthetic_record(dataset: str, label: str, track: str, seed: int, score: float) -> dict:
+    """A sealed record as ``reproduce --quick`` writes one (a variant: the dataset has
+    overrides), with made-up scores; no dataset is generated and no method is run."""
+    spec = resolve(dataset)
+    world_hash = hashlib.sha256(f"{dataset}-s{seed}".encode()).hexdigest()
+    return seal({
+        "schema": SCHEMA, "command": "smcbench reproduce --quick", "date": "2026-01-01",
+        "method": {"name": label, "label": label, "params": {}, "reference": True,
+                   "code": "smcbench/evaluate.py", "code_sha256": "c" * 64},
+        "dataset": {"name": dataset, "version": spec.version, "instance": spec.instance_name,
+                    "seed": seed, "private_seed": None, "overrides": {"n_queries": 100},
+                    "content_sha256": world_hash},
+        "track": track, "seed": seed, "status": "ok", "error": None,
+        "n_contingencies": 3 if track == "known-k" else None,
+        "metrics": {m: score for m in METRICS},
+        "timing": {"fit_s": 0.0, "predict_s": 0.0, "peak_memory_mb": None},
+        "versions": {"smcbench": "0.1.0", "python": "3.11"},
+    })
 
 
 @pytest.fixture(scope="module")
 def quick_results(tmp_path_factory):
-    """References on the quick datasets: evaluated in-process, so fast."""
+    """The references' records on the quick datasets, one seed, both tracks: synthetic."""
     root = tmp_path_factory.mktemp("lb")
-    counts = reproduce(root / "results", root / "leaderboard.md", quick=True, jobs=2, methods=(),
-                       progress=lambda msg: None)
-    assert counts["failed"] == 0 and counts["run"] > 0
+    scores = {"@truth": 1.0, "@oracle": 0.875, "@chance": 0.01, "@marginal": 0.0}
+    for label in REFERENCES:
+        for dataset in QUICK_DATASETS:
+            for track in TRACKS:
+                write_record(root / "results", synthetic_record(dataset, label, track, 0,
+                                                                score=scores[label]))
     return root
 
 
@@ -35,21 +69,37 @@ def test_committed_leaderboard_is_current():
     assert readme_block(text) in readme
 
 
+def test_synthetic_records_are_valid(quick_results):
+    recs = list(iter_records(quick_results / "results"))
+    assert len(recs) == len(REFERENCES) * len(QUICK_DATASETS) * len(TRACKS)
+    for path, rec in recs:
+        validate(rec, path)
+    assert len(load_records(quick_results / "results", variants=True)) == len(recs)
+
+
 def test_same_records_give_the_same_bytes(quick_results, tmp_path):
     a = write_leaderboard(quick_results / "results", tmp_path / "a.md", variants=True)
     b = write_leaderboard(quick_results / "results", tmp_path / "b.md", variants=True)
     assert a == b and "## wall — known-k" in a and "*@truth* (reference)" in a
     assert "## Difficulty sweep" in a and "| @truth |" in a
+    assert "| *@oracle* | 0.875 | 0.875 | 0.875 | 0.875 |" in a          # the records' scores
+    shuffled = [rec for _, rec in reversed(load_records(quick_results / "results", variants=True))]
+    assert render(shuffled) + "\n" == a                   # the order of the files plays no part
 
 
-def test_reproduce_resumes_and_recomputes_only_what_is_missing(quick_results):
-    recs = sorted(p for p, _ in iter_records(quick_results / "results"))
+@pytest.mark.slow   # the one end-to-end run of `reproduce --quick`: 6 instances, 48 scored runs
+def test_reproduce_quick_resumes_and_recomputes_only_what_is_missing(tmp_path):
+    results, board = tmp_path / "results", tmp_path / "leaderboard.md"
+    counts = reproduce(results, board, quick=True, jobs=2, methods=(), progress=lambda msg: None)
+    assert counts["failed"] == 0 and counts["run"] == len(REFERENCES) * 6 * len(TRACKS)
+    text = board.read_text()
+    assert "## wall — known-k" in text and "## Difficulty sweep" in text
+    recs = sorted(p for p, _ in iter_records(results))
     victim = recs[len(recs) // 2]
     victim.unlink()
-    counts = reproduce(quick_results / "results", quick_results / "leaderboard.md", quick=True,
-                       methods=(), progress=lambda msg: None)
+    counts = reproduce(results, board, quick=True, methods=(), progress=lambda msg: None)
     assert counts["run"] == 1 and counts["kept"] == len(recs) - 1
-    assert victim.exists()
+    assert victim.exists() and board.read_text() == text
 
 
 @pytest.mark.parametrize("damage, needle", [
@@ -60,7 +110,7 @@ def test_reproduce_resumes_and_recomputes_only_what_is_missing(quick_results):
     ("wrong-version", "version '0'"),
 ])
 def test_leaderboard_refuses_untrustworthy_records_naming_the_file(quick_results, tmp_path, damage,
-                                                                   needle):
+                                                                   needle, capsys):
     results = tmp_path / "results"
     shutil.copytree(quick_results / "results", results)
     path = sorted(p for p, _ in iter_records(results) if "wall" in p.parts[-2])[0]
@@ -81,8 +131,9 @@ def test_leaderboard_refuses_untrustworthy_records_naming_the_file(quick_results
     with pytest.raises(LeaderboardError, match=needle) as exc:
         load_records(results, variants=True)
     assert str(path) in str(exc.value)
-    r = run_cli("leaderboard", "--variants", "--results", str(results), "--out", str(tmp_path / "lb.md"))
-    assert r.returncode == 1 and str(path) in r.stderr and r.stderr.count("\n") == 1
+    code, _, err = run_main(capsys, "leaderboard", "--variants", "--results", str(results),
+                            "--out", str(tmp_path / "lb.md"))
+    assert code == 1 and str(path) in err and err.count("\n") == 1
     assert not (tmp_path / "lb.md").exists()
 
 
