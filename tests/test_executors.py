@@ -20,6 +20,7 @@ from smcbench.evaluate import TRACKS, evaluate
 from smcbench.generate import verify
 from smcbench.methods import MethodSpec
 from smcbench.records import iter_records, read_record, write_record
+from smcbench import reproduce as rp
 from smcbench.reproduce import reproduce
 from smcbench.spec import resolve
 
@@ -74,6 +75,7 @@ def _evaluate_grid(pool, results: Path) -> None:
             assert [r["status"] for r in recs] == ["ok"] * 6, [r.get("error") for r in recs]
 
 
+@pytest.mark.slow  # 12 sandboxed runs of a real baseline, each an interpreter importing sklearn
 def test_a_dask_cluster_gives_the_records_of_local_processes(cluster, tmp_path, monkeypatch):
     address, worker_data = cluster
     here = tmp_path / "submitter-data"
@@ -99,8 +101,11 @@ def test_a_dask_cluster_gives_the_records_of_local_processes(cluster, tmp_path, 
     _assert_same(a, b)     # scores, output-derived metrics, content and code hashes, isolation
 
 
-def test_reproduce_on_a_dask_cluster_writes_the_same_records_and_leaderboard(cluster, tmp_path):
+def test_reproduce_on_a_dask_cluster_writes_the_same_records_and_leaderboard(cluster, tmp_path,
+                                                                            monkeypatch):
     address, _ = cluster
+    for world, sizes in rp.QUICK.items():       # the quick datasets, at the tests' small sizes
+        monkeypatch.setitem(rp.QUICK, world, {**sizes, **SMALL[world]})
     quiet = lambda msg: None  # noqa: E731
     local = reproduce(tmp_path / "local" / "results", tmp_path / "local" / "lb.md", quick=True,
                       methods=(), jobs=2, progress=quiet)
