@@ -129,21 +129,37 @@ def test_half_written_record_is_refused_naming_the_file(tmp_path):
         read_record(path)
 
 
+#: one interpreter: generate the small retina and wall instances, score @oracle on each (the
+#: baselines' own discretisation, k-means on BLAS threads, then the scorer's predictor)
+HASH_SEED_RUN = """
+import json, sys
+from smcbench.evaluate import evaluate
+from smcbench.spec import resolve
+out = {}
+for name, params in json.loads(sys.argv[1]).items():
+    (rec,) = evaluate("@oracle", [resolve(name, params)], seeds=[0], tracks=["known-k"],
+                      command="test")
+    assert rec["status"] == "ok", rec["error"]
+    out[name] = rec["metrics"]
+print(json.dumps(out))
+"""
+
+
 def test_files_and_metrics_do_not_depend_on_hash_seed_or_threads(tmp_path):
+    small = json.dumps({name: SMALL[name] for name in ("retina", "wall")})
     outs = []
     for i, (hashseed, threads) in enumerate([("0", "1"), ("12345", "2")]):
-        env = {"PYTHONHASHSEED": hashseed, "OMP_NUM_THREADS": threads, "OPENBLAS_NUM_THREADS": threads,
-               "SMCBENCH_DATA": str(tmp_path / f"data{i}")}
-        sets = sum((["--set", f"{k}={v}"] for k, v in SMALL["retina"].items()), [])
-        r = run_cli("generate", "retina", "--out", str(tmp_path / f"g{i}"), "--quiet", *sets, env=env)
+        env = dict(os.environ, PYTHONHASHSEED=hashseed, OMP_NUM_THREADS=threads,
+                   OPENBLAS_NUM_THREADS=threads, SMCBENCH_DATA=str(tmp_path / f"data{i}"))
+        r = subprocess.run([sys.executable, "-c", HASH_SEED_RUN, small], capture_output=True,
+                           text=True, env=env, timeout=600)
         assert r.returncode == 0, r.stderr
-        r = run_cli("evaluate", "--method", "spectral", "--dataset", "retina", "--known-k", "--json",
-                    "--quiet", *sets, env=env)
-        assert r.returncode == 0, r.stderr
-        outs.append(json.loads(r.stdout.splitlines()[0])["metrics"])
-    a, b = (tmp_path / "g0"), (tmp_path / "g1")
-    for name in ("train.mcap", "test.mcap"):
-        assert (a / name).read_bytes() == (b / name).read_bytes()
+        outs.append(json.loads(r.stdout))
+    a, b = sorted((tmp_path / "data0").iterdir()), sorted((tmp_path / "data1").iterdir())
+    assert [f.name for f in a] == [f.name for f in b] and len(a) == 2
+    for x, y in zip(a, b):
+        for name in ("train.mcap", "test.mcap"):
+            assert (x / name).read_bytes() == (y / name).read_bytes()
     assert outs[0] == outs[1]
 
 
