@@ -163,6 +163,7 @@ def test_files_and_metrics_do_not_depend_on_hash_seed_or_threads(tmp_path):
     assert outs[0] == outs[1]
 
 
+@pytest.mark.slow   # three interpreters at once, by design: they race for one results folder
 def test_concurrent_evaluate_processes_share_one_results_folder(tmp_path):
     sets = sum((["--set", f"{k}={v}"] for k, v in SMALL["wall"].items()), [])
     cmds = [[sys.executable, "-m", "smcbench.cli", "evaluate", "--method", m, "--dataset", "wall",
