@@ -214,7 +214,9 @@ def test_unreachable_scheduler_times_out_in_one_line(monkeypatch):
     assert time.perf_counter() - t0 < 10
 
 
-def test_cli_executor_errors_are_one_line_and_help_documents_the_options(capsys):
+def test_cli_executor_errors_are_one_line_and_help_documents_the_options(capsys, tmp_path,
+                                                                        monkeypatch):
+    monkeypatch.chdir(tmp_path)                 # reproduce --quick makes .smcbench-quick/ here
     for args, needle in [
         (["reproduce", "--quick", "--scheduler", "tcp://h:8786"], "--scheduler needs --executor dask"),
         (["evaluate", "--method", "@truth", "--dataset", "wall", "--executor", "dask", "--jobs", "2",
