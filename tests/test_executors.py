@@ -22,10 +22,11 @@ from smcbench.evaluate import TRACKS, evaluate
 from smcbench.storage import verify
 from smcbench.methods import MethodSpec
 from smcbench.records import iter_records, read_record, write_record
+from smcbench import reproduce as rp
 from smcbench.reproduce import reproduce
 from smcbench.spec import resolve
 
-from conftest import SMALL, run_cli
+from conftest import SMALL, run_main
 
 BAD = str(Path(__file__).with_name("methods_bad.py"))
 FAST = {"time_limit_s": 60, "memory_limit_mb": 2048}
@@ -76,6 +77,7 @@ def _evaluate_grid(pool, results: Path) -> None:
             assert [r["status"] for r in recs] == ["ok"] * 6, [r.get("error") for r in recs]
 
 
+@pytest.mark.slow  # 12 sandboxed runs of a real baseline, each an interpreter importing sklearn
 def test_a_dask_cluster_gives_the_records_of_local_processes(cluster, tmp_path, monkeypatch):
     address, worker_data = cluster
     here = tmp_path / "submitter-data"
@@ -101,8 +103,13 @@ def test_a_dask_cluster_gives_the_records_of_local_processes(cluster, tmp_path, 
     _assert_same(a, b)     # scores, output-derived metrics, content and code hashes, isolation
 
 
-def test_reproduce_on_a_dask_cluster_writes_the_same_records_and_leaderboard(cluster, tmp_path):
+def test_reproduce_on_a_dask_cluster_writes_the_same_records_and_leaderboard(cluster, tmp_path,
+                                                                            monkeypatch):
     address, _ = cluster
+    from smcbench.worlds import WORLDS
+    for world in ("wall", "objects", "retina"):    # the quick datasets, at the tests' small sizes
+        cls = WORLDS[world]
+        monkeypatch.setattr(cls, "quick_overrides", {**cls.quick_overrides, **SMALL[world]})
     quiet = lambda msg: None  # noqa: E731
     local = reproduce(tmp_path / "local" / "results", tmp_path / "local" / "lb.md", quick=True,
                       methods=(), jobs=2, progress=quiet)
@@ -211,16 +218,21 @@ def test_unreachable_scheduler_times_out_in_one_line(monkeypatch):
     assert time.perf_counter() - t0 < 10
 
 
-def test_cli_executor_errors_are_one_line_and_help_documents_the_options():
+def test_cli_executor_errors_are_one_line_and_help_documents_the_options(capsys, tmp_path,
+                                                                        monkeypatch):
+    monkeypatch.chdir(tmp_path)                 # reproduce --quick makes .smcbench-quick/ here
     for args, needle in [
         (["reproduce", "--quick", "--scheduler", "tcp://h:8786"], "--scheduler needs --executor dask"),
         (["evaluate", "--method", "@truth", "--dataset", "wall", "--executor", "dask", "--jobs", "2",
           "--scheduler", "tcp://h:8786"], "--jobs does not apply to --executor dask"),
     ]:
-        r = run_cli(*args)
-        assert r.returncode == 1 and needle in r.stderr and r.stderr.count("\n") == 1, r.stderr
+        code, _, err = run_main(capsys, *args)
+        assert code == 1 and needle in err and err.count("\n") == 1, err
     for command in ("reproduce", "evaluate"):
-        text = run_cli(command, "--help").stdout
+        with pytest.raises(SystemExit) as exc:
+            run_main(capsys, command, "--help")
+        text = capsys.readouterr().out
+        assert exc.value.code == 0
         for option in ("--jobs N", "--executor KIND", "--scheduler ADDRESS", "dask worker"):
             assert option in text, (command, option)
 
