@@ -9,13 +9,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Callable, Iterator, NoReturn
 
-from .versions import __version__
+from . import progress
 from .describe import datasets_table, instance_summary, log_info, summary_table
+from .versions import __version__
 
 #: the one optional extra a command imports: its absence is a user error, not a traceback
 PLOT_EXTRA_MISSING = "smcbench plot needs matplotlib: pip install 'smcbench[plot]'"
@@ -75,7 +77,7 @@ def cmd_datasets(args: argparse.Namespace) -> int:
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
-    from .generate import generate, stderr_progress
+    from .generate import generate
     from .spec import parse_overrides, resolve, standard_names
     names = standard_names() if args.name == "all" else [args.name]
     overrides = parse_overrides(args.set)
@@ -87,8 +89,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
             out = Path(args.out) if args.out else None
             if out is not None and several:
                 out = out / f"{spec.instance_name}-s{seed}"
-            folder = generate(spec, seed, out=out, force=args.force,
-                              progress=None if args.quiet else stderr_progress(f"{name} s{seed}"))
+            folder = generate(spec, seed, out=out, force=args.force)
             print(folder)
             if args.summary:
                 print(instance_summary(folder), file=sys.stderr)
@@ -138,7 +139,6 @@ def _executor_errors() -> Iterator[None]:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from .evaluate import TRACKS, evaluate, parse_seeds
-    from .generate import stderr_progress
     from .methods import MethodSpec, parse_params
     from .spec import parse_overrides, standard_names
     try:
@@ -153,12 +153,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                                             ("cpu_limit_s", args.cpu_limit)) if value is not None}
     method = MethodSpec(args.method, parse_params(args.param))
     run_on = _executor_options(args, default_jobs=1)
-    say = None if args.quiet else stderr_progress("evaluate")
-    with _executor_errors():
+    with _executor_errors(), progress.context("evaluate"):
         records = evaluate(method, names, seeds=seeds, tracks=tracks,
                            results=Path(args.results) if args.results else None,
                            overrides=overrides, private_seed=args.private_seed, limits=limits,
-                           progress=say, sign_key=args.sign_key, **run_on)
+                           sign_key=args.sign_key, force=args.force, **run_on)
     if args.json:
         for r in records:
             print(json.dumps(r, sort_keys=True))
@@ -351,7 +350,11 @@ def _add_evaluation_commands(sub: Any) -> None:
     s.add_argument("--param", action="append", metavar="KEY=VALUE", help="method hyper-parameter")
     s.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="dataset parameter override (a variant, not the standard dataset)")
-    s.add_argument("--results", metavar="DIR", help="write result records here")
+    s.add_argument("--results", metavar="DIR", help="write result records here (a record "
+                   "already there, made by the same method code on the same data and "
+                   "parameters, is kept: the command resumes)")
+    s.add_argument("--force", action="store_true",
+                   help="run again even where --results holds a current record")
     s.add_argument("--private-seed", action="store_true",
                    help="verification: each run draws fresh seeds, simulates the instance in "
                         "memory and runs the method fully confined (refused where bubblewrap "
@@ -390,6 +393,7 @@ def main(argv: list[str] | None = None) -> int:
     protect_self()          # before anything is read: no process can open our memory
     try:
         args = build_parser().parse_args(argv)
+        progress.show(quiet=bool(getattr(args, "quiet", False)))
         return int(args.func(args) or 0)
     except _user_errors() as exc:
         msg = exc.args[0] if exc.args and isinstance(exc.args[0], str) else str(exc)
@@ -397,6 +401,10 @@ def main(argv: list[str] | None = None) -> int:
             msg = f"{exc.filename}: {exc.strerror}"
         print(f"smcbench: error: {msg}", file=sys.stderr)
         return 2 if isinstance(exc, UsageError) else 1
+    except BrokenPipeError:             # `smcbench info X | head`: the reader left, not an error
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
     except KeyboardInterrupt:
         print("smcbench: interrupted: the runs in progress were stopped and their method "
               "processes killed; finished records are kept", file=sys.stderr)

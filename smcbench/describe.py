@@ -54,9 +54,53 @@ def instance_summary(folder: Path) -> str:
     return "\n".join(parts)
 
 
+def _profile(path: Path) -> str | None:
+    """The MCAP header's profile, or None where the file has no readable header."""
+    from mcap.reader import make_reader
+    try:
+        with open(path, "rb") as f:
+            return make_reader(f).get_header().profile
+    except Exception:   # the mcap library raises many kinds; the strict reader says which
+        return None
+
+
+def foreign_log_info(path: Path, as_json: bool = False) -> str:
+    """An MCAP file smcbench did not write (a Foxglove export, a ROS 2 bag): its profile,
+    library and channels, read by the mcap library with its CRC checks (a CRC of 0 means, as
+    MCAP defines it, "not computed")."""
+    from mcap.reader import make_reader
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        header, summary = reader.get_header(), reader.get_summary()
+    if summary is None:
+        raise ValueError(f"{path}: MCAP file has no summary section (truncated?)")
+    counts = summary.statistics.channel_message_counts if summary.statistics else {}
+    channels = {ch.topic: {"messages": int(counts.get(ch.id, 0)),
+                           "schema": summary.schemas[ch.schema_id].name
+                           if ch.schema_id in summary.schemas else "",
+                           "encoding": ch.message_encoding}
+                for ch in sorted(summary.channels.values(), key=lambda c: c.topic)}
+    info = {"file": str(path), "profile": header.profile, "library": header.library,
+            "channels": channels}
+    if as_json:
+        return json.dumps(info, indent=2, sort_keys=True)
+    kind = f"profile {header.profile!r}" if header.profile else "no profile"
+    lines = [f"{path}: MCAP file ({kind}, written by {header.library or 'an unknown library'}); "
+             f"not an smcbench dataset log"]
+    for topic, ch in channels.items():
+        lines.append(f"  {topic:<20} {ch['messages']:>7} messages  {ch['schema']} "
+                     f"({ch['encoding']})")
+    return "\n".join(lines)
+
+
 def log_info(path: Path, as_json: bool = False) -> str:
-    """One MCAP log described: split, steps, spec, and each channel's batches and columns."""
+    """One MCAP log described: split, steps, spec, and each channel's batches and columns
+    (an MCAP file of another profile: :func:`foreign_log_info`)."""
     from .logs import LogReader
+    from .logs.writer import PROFILE
+    profile = _profile(Path(path))
+    if profile is not None and profile != PROFILE:
+        return foreign_log_info(Path(path), as_json)
     r = LogReader(path)
     info = {"file": str(path), "library": r.library, "split": r.metadata.get("split"),
             "steps": r.n_steps(), "spec": r.spec(),

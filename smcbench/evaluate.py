@@ -7,13 +7,15 @@ scored, and why, is said in :mod:`smcbench.evaluation.scoring`.
 """
 from __future__ import annotations
 
+import logging
 import shlex
 import sys
 from concurrent.futures import Executor
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Iterable, Sequence
 
 from . import executors as ex
+from . import progress
 from .dataset import Dataset
 from .evaluation import confinement, sandbox
 from .evaluation import tasks as tk
@@ -22,8 +24,10 @@ from .evaluation.references import REFERENCES
 from .evaluation.run import TRACKS, run_one
 from .evaluation.scoring import score
 from .methods import MethodSpec
-from .records import write_record
+from .records import is_current, read_record, record_path, write_record
 from .spec import DatasetSpec, resolve
+
+logger = logging.getLogger(__name__)
 
 
 def run_line(rec: dict[str, Any]) -> str:
@@ -64,8 +68,8 @@ def evaluate(method: str | MethodSpec,
              dataset: str | DatasetSpec | Sequence[str | DatasetSpec], seeds: Iterable[int] = (0,),
              tracks: Sequence[str] = TRACKS, results: Path | None = None,
              overrides: dict | None = None, private_seed: bool = False, limits: dict | None = None,
-             command: str | None = None,
-             progress: Callable[[str], None] | None = None, jobs: int = 1,
+             command: str | None = None, force: bool = False,
+             jobs: int = 1,
              executor: str | Executor = "process",
              scheduler: str | None = None, sign_key: str | Path | None = None) -> list[dict[str, Any]]:
     """Evaluate a method on every seed and track of a dataset (or of several datasets); write
@@ -81,7 +85,6 @@ def evaluate(method: str | MethodSpec,
     ``sign_key`` signs each record here, as it comes back, with a maintainer's key.
     """
     confinement.protect_self()
-    say = progress or (lambda msg: None)
     mspec = method if isinstance(method, MethodSpec) else MethodSpec(method)
     # fail early, in this process, on a bad name; the workers must find the same code
     code = tk.method_code_hash(mspec.name)
@@ -106,7 +109,7 @@ def evaluate(method: str | MethodSpec,
     sandbox.resume()
     try:
         return _evaluate_on(pool, mspec, code, specs, list(seeds), list(tracks), results,
-                            private_seed, limits, command, say, key, hide)
+                            private_seed, limits, command, key, hide, force)
     except KeyboardInterrupt:
         ex.stop(pool)             # the runs in progress end now, their methods' trees killed
         raise
@@ -117,13 +120,14 @@ def evaluate(method: str | MethodSpec,
 
 def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], seeds: list[int],
                  tracks: list[str], results: Path | None, private_seed: bool,
-                 limits: dict | None, command: str, say: Callable[[str], None], key,
-                 hide: list[str]) -> list[dict]:
+                 limits: dict | None, command: str, key, hide: list[str],
+                 force: bool = False) -> list[dict]:
     """:func:`evaluate`'s submitting side: prepare the instances, run, write as records come."""
     from .files import remove_stale_temporaries
     instances = [(spec, seed) for spec in specs for seed in seeds]
     content: list[str | None] = [None] * len(instances)
     if not private_seed:   # generated where they are used; the hash each task must find is the first one's
+        logger.info(f"preparing {len(instances)} dataset instance(s) (generated where missing)")
         for i, info, exc in ex.completed(pool, tk.prepare_instance,
                                          [tk.instance_task(s, seed) for s, seed in instances]):
             if exc is not None:
@@ -141,20 +145,41 @@ def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], s
                                 private=private_seed, hide=hide)
              for i, (spec, seed) in enumerate(instances) for group in groups]
     out: list[list[dict] | None] = [None] * len(tasks)
-    done, total = 0, len(instances) * len(tracks)
-    say(f"running {mspec.label}: {total} run(s) on {ex.executor_label(pool)}")
-    for i, recs, exc in ex.completed(pool, tk.run_task, tasks):
-        if exc is not None:
-            recs = tk.failure_records(tasks[i], tk.one_line(exc))
-        if key is not None:
-            from .signing import sign_record
-            recs = [sign_record(r, key) for r in recs]
-        for rec in recs:
-            if results is not None:
-                write_record(Path(results), rec)
-            done += 1
-            say(f"[{done}/{total}] finished {run_line(rec)}")
-        out[i] = recs
+    # resume: a record made by this code on this data with these overrides is kept (not for
+    # verification runs, whose seeds are fresh each time, nor for runs to be signed)
+    todo = list(range(len(tasks)))
+    if results is not None and not (force or private_seed or key is not None):
+        todo = []
+        for i, task in enumerate(tasks):
+            spec, seed = instances[i // len(groups)]
+            path = record_path(Path(results), {
+                "method": {"name": mspec.name, "params": mspec.params, "label": mspec.label},
+                "dataset": {"name": spec.name, "private_seed": None},
+                "track": task["tracks"][0], "seed": seed})
+            if is_current(path, code, task["content_sha256"], spec.overrides):
+                out[i] = [read_record(path)]
+            else:
+                todo.append(i)
+        if len(todo) < len(tasks):
+            logger.info(f"keeping {len(tasks) - len(todo)} finished record(s) made by the same "
+                        f"code on the same data (--force to redo them)")
+    done, total = 0, len(todo) * (len(tracks) if private_seed else 1)
+    logger.info(f"running {mspec.label}: {total} run(s) on {ex.executor_label(pool)}")
+    with progress.bar(total, mspec.label) as bar:
+        for j, recs, exc in ex.completed(pool, tk.run_task, [tasks[i] for i in todo]):
+            i = todo[j]
+            if exc is not None:
+                recs = tk.failure_records(tasks[i], tk.one_line(exc))
+            if key is not None:
+                from .signing import sign_record
+                recs = [sign_record(r, key) for r in recs]
+            for rec in recs:
+                if results is not None:
+                    write_record(Path(results), rec)
+                done += 1
+                logger.info(f"[{done}/{total}] finished {run_line(rec)}")
+                bar.update()
+            out[i] = recs
     return [r for recs in out for r in recs or []]
 
 

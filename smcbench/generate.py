@@ -2,36 +2,41 @@
 (:mod:`smcbench.storage`), unless the folder already holds it complete and valid."""
 from __future__ import annotations
 
-import sys
+import logging
 from pathlib import Path
-from typing import Callable
 
+from . import progress
 from .simulate import stream
 from .spec import DatasetSpec
 from .storage import instance_dir, instance_lock, is_complete, write_instance
 
 
-def generate(spec: DatasetSpec, seed: int = 0, out: Path | None = None, force: bool = False,
-             progress: Callable[[str], None] | None = None) -> Path:
+logger = logging.getLogger(__name__)
+
+
+def generate(spec: DatasetSpec, seed: int = 0, out: Path | None = None,
+             force: bool = False) -> Path:
     """Generate one instance into its folder (resuming: a complete, valid instance is kept).
 
     ``out`` defaults to :func:`smcbench.storage.instance_dir`; ``force`` regenerates even a
-    complete instance.  Returns the folder.
+    complete instance.  Returns the folder.  Progress goes to the ``smcbench`` loggers, each
+    line labelled ``[NAME sSEED]`` (:mod:`smcbench.progress`).
     """
-    say = progress or (lambda msg: None)
     folder = Path(out) if out is not None else instance_dir(spec, seed)
-    if not force and is_complete(folder, spec, seed):
-        say(f"already complete: {folder}")
-        return folder
-    manifest = write_instance(folder, spec, seed, lambda sink: stream(spec, seed, sink, progress=say),
-                              progress=say)
+    with progress.context(f"{spec.name} s{seed}"):
+        if not force and is_complete(folder, spec, seed):
+            logger.debug("already complete: %s", folder)
+            return folder
+        logger.info("generating %s", folder)
+        manifest = write_instance(folder, spec, seed, lambda sink: stream(spec, seed, sink))
+        logger.info("done: content %s", manifest["content_sha256"][:16])
     if manifest["matches_pinned_hash"] is False:
         # not an error: another CPU or numpy build may round a last bit differently; the
         # leaderboard only accepts records whose content matches the pinned hash
         expected, total = spec.content_sha256[str(seed)], manifest["content_sha256"]
-        print(f"smcbench: warning: dataset {spec.name!r} seed {seed}: content {total[:16]} "
-              f"differs from the pinned {expected[:16]} (other numpy/CPU?); results will not "
-              f"match the leaderboard's instances", file=sys.stderr)
+        logger.warning(f"smcbench: warning: dataset {spec.name!r} seed {seed}: content "
+                       f"{total[:16]} differs from the pinned {expected[:16]} (other numpy/CPU?); "
+                       f"results will not match the leaderboard's instances")
     return folder
 
 
@@ -44,10 +49,3 @@ def generate_here(spec: DatasetSpec, seed: int) -> Path:
     folder = instance_dir(spec, seed)
     with instance_lock(folder):
         return generate(spec, seed, out=folder)
-
-
-def stderr_progress(prefix: str) -> Callable[[str], None]:
-    """A progress callback printing ``[prefix] message`` lines to stderr."""
-    def say(msg: str) -> None:
-        print(f"[{prefix}] {msg}", file=sys.stderr, flush=True)
-    return say

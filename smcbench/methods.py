@@ -227,9 +227,12 @@ def locate(name: str) -> MethodSource:
     return MethodSource(name, target, path, (path, *siblings))
 
 
-#: smcbench modules and subpackages that do not shape a score: the front ends and renderers
+#: smcbench modules and subpackages that do not shape a score: the front ends and renderers,
+#: the progress lines, and where runs execute (local or Dask executors: the records are the
+#: same, a test shows it)
 PRESENTATION_MODULES = ("cli.py", "describe.py", "plot", "analysis.py", "leaderboard.py",
-                        "export.py", "signing.py", "reproduce.py", "statistics.py", "site.py")
+                        "export.py", "signing.py", "reproduce.py", "statistics.py", "site.py",
+                        "progress.py", "executors.py", "cluster.py")
 
 
 def _package_dir() -> Path:

@@ -81,14 +81,21 @@ class Observations:
                                self.sensor[sl], self.description)
 
     def to_pandas(self):
-        """A DataFrame with one column per scalar (``motor_0``, ``sensor_3``, ...)."""
+        """A DataFrame with one column per scalar, named as the description names the body's
+        motors and sensors (``theta``, ``distance``; a command is ``d_`` + its motor's name),
+        else ``motor_0``, ``sensor_3``, ..."""
         import pandas as pd
 
+        motors = self.description.get("motor_names") or []
+        sensors = self.description.get("sensor_names") or []
         cols: dict[str, np.ndarray] = {"t": self.t, "episode": self.episode}
-        for name in ("motor", "command", "sensor"):
+        for name, names in (("motor", motors), ("command", [f"d_{m}" for m in motors]),
+                            ("sensor", sensors)):
             arr = getattr(self, name).reshape(len(self), -1)
+            named = len(names) == arr.shape[1] and len(set(names)) == len(names) \
+                and not set(names) & set(cols)
             for k in range(arr.shape[1]):
-                cols[f"{name}_{k}"] = arr[:, k]
+                cols[str(names[k]) if named else f"{name}_{k}"] = arr[:, k]
         return pd.DataFrame(cols)
 
 

@@ -178,6 +178,22 @@ def validate(rec: dict[str, Any], path: Path | str) -> dict[str, Any]:
     return rec
 
 
+def is_current(path: Path, code_sha256: str, content_sha256: str,
+               overrides: dict[str, Any] | None = None) -> bool:
+    """A record at ``path`` exists, is intact and well-formed, succeeded, and was made by this
+    code on this data with these dataset overrides (a malformed record is recomputed, not a
+    traceback): what ``evaluate`` and ``reproduce`` keep instead of running again."""
+    if not Path(path).exists():
+        return False
+    try:
+        rec = validate(read_record(Path(path)), path)
+    except RecordError:
+        return False
+    return (rec["status"] == "ok" and rec["method"]["code_sha256"] == code_sha256
+            and rec["dataset"]["content_sha256"] == content_sha256
+            and (overrides is None or (rec["dataset"].get("overrides") or {}) == overrides))
+
+
 def iter_records(root: Path) -> Iterator[tuple[Path, dict[str, Any]]]:
     """All records under ``root`` in sorted path order (temporary files are skipped)."""
     for path in sorted(Path(root).rglob("*.json")):

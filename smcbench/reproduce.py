@@ -11,24 +11,25 @@ back here, where each is written once.
 """
 from __future__ import annotations
 
-import sys
+import logging
 import time
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
-
 from . import executors as ex
+from . import progress
 from .evaluation import tasks as tk
-from .evaluate import REFERENCES, TRACKS
+from .evaluate import REFERENCES, TRACKS, run_line
 from .leaderboard import write_leaderboard
 from .methods import MethodSpec
 from .evaluation import sandbox
 from .evaluation.confinement import protect_self, remove_stale_cgroups
 from .files import remove_stale_temporaries
-from .records import RecordError, read_record, record_path, validate, write_record
+from .records import is_current, record_path, write_record
 from .spec import DatasetSpec, resolve, standard_names
 from .worlds import WORLDS
+
+logger = logging.getLogger(__name__)
 
 BASELINES = ("spectral", "markov", "modularity")
 SEEDS = (0, 1, 2, 3, 4)
@@ -57,39 +58,26 @@ def _quick_specs() -> list[DatasetSpec]:
     return out
 
 
-def _is_current(path: Path, code: str, content: str) -> bool:
-    """A record exists, is intact and well-formed, succeeded, and was made by this code on this
-    data (a malformed record is recomputed, not a traceback)."""
-    if not path.exists():
-        return False
-    try:
-        rec = validate(read_record(path), path)
-    except RecordError:
-        return False
-    return (rec["status"] == "ok" and rec["method"]["code_sha256"] == code
-            and rec["dataset"]["content_sha256"] == content)
-
 
 def reproduce(results: Path = Path("results"), leaderboard: Path = Path("leaderboard.md"),
               quick: bool = False, jobs: int = 2, force: bool = False,
               methods: tuple[str, ...] = BASELINES, seeds: tuple[int, ...] | None = None,
-              readme: Path | None = None,
-              progress: Callable[[str], None] | None = None, executor: str | Executor = "process",
+              readme: Path | None = None, executor: str | Executor = "process",
               scheduler: str | None = None) -> dict[str, int]:
     """Generate, evaluate what is missing, render; return counts of kept/run/failed records.
 
     ``executor``: ``"process"`` (``jobs`` local processes), ``"thread"``, ``"dask"`` (the workers
     of the cluster whose scheduler is at ``scheduler``), or an ``Executor`` given as is.
+    Progress goes to the ``smcbench`` loggers (:mod:`smcbench.progress`).
     """
-    say = progress or (lambda msg: print(msg, file=sys.stderr, flush=True))
     protect_self()
     remove_stale_cgroups()
     pool = executor if isinstance(executor, Executor) else ex.make_executor(executor, jobs, scheduler)
     sandbox.resume()
     try:
         for warning in getattr(pool, "warnings", []):
-            say(f"[reproduce] warning: {warning}")
-        return _reproduce_on(pool, results, leaderboard, quick, force, methods, seeds, readme, say)
+            logger.warning(f"[reproduce] warning: {warning}")
+        return _reproduce_on(pool, results, leaderboard, quick, force, methods, seeds, readme)
     except KeyboardInterrupt:
         ex.stop(pool)             # the runs in progress end now, their methods' trees killed
         raise
@@ -99,8 +87,8 @@ def reproduce(results: Path = Path("results"), leaderboard: Path = Path("leaderb
 
 
 def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool, force: bool,
-                  methods: tuple[str, ...], seeds: tuple[int, ...] | None, readme: Path | None,
-                  say: Callable[[str], None]) -> dict[str, int]:
+                  methods: tuple[str, ...], seeds: tuple[int, ...] | None,
+                  readme: Path | None) -> dict[str, int]:
     specs = _quick_specs() if quick else [resolve(n) for n in standard_names()]
     seeds = seeds if seeds is not None else ((0,) if quick else SEEDS)
     all_methods = [MethodSpec(m) for m in (*REFERENCES, *methods)]
@@ -111,19 +99,27 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
     instances = [(spec, seed) for spec in specs for seed in seeds]
     unprepared = 0
     t0 = time.perf_counter()
-    for i, info, exc in ex.completed(pool, tk.prepare_instance,
-                                     [tk.instance_task(s, seed) for s, seed in instances]):
-        spec, seed = instances[i]
-        if exc is not None:
-            unprepared += 1
-            say(f"[reproduce] error: {spec.name} s{seed}: {tk.one_line(exc)}")
-            continue
-        content[(spec.name, seed)] = info["content_sha256"]
-        if info["pinned"] and info["pinned"] != info["content_sha256"]:
-            say(f"[reproduce] warning: {spec.name} s{seed} on {info['host']}: content "
-                f"{info['content_sha256'][:16]} differs from the pinned {info['pinned'][:16]} "
-                f"(other numpy/CPU?); results will not match the leaderboard's instances")
-    say(f"[reproduce] {len(content)} dataset instances ready ({time.perf_counter() - t0:.0f} s)")
+    logger.info(f"[reproduce] preparing {len(instances)} dataset instances on {where} "
+                f"(generated where missing)")
+    with progress.bar(len(instances), "instances") as bar:
+        for n, (i, info, exc) in enumerate(ex.completed(
+                pool, tk.prepare_instance, [tk.instance_task(s, seed) for s, seed in instances]), 1):
+            spec, seed = instances[i]
+            bar.update()
+            if exc is not None:
+                unprepared += 1
+                logger.error(f"[reproduce] error: {spec.name} s{seed}: {tk.one_line(exc)}")
+                continue
+            content[(spec.name, seed)] = info["content_sha256"]
+            logger.info(f"[{n}/{len(instances)} {time.perf_counter() - t0:.0f} s] {spec.name} "
+                        f"s{seed} ready")
+            if info["pinned"] and info["pinned"] != info["content_sha256"]:
+                logger.warning(
+                    f"[reproduce] warning: {spec.name} s{seed} on {info['host']}: content "
+                    f"{info['content_sha256'][:16]} differs from the pinned {info['pinned'][:16]} "
+                    f"(other numpy/CPU?); results will not match the leaderboard's instances")
+    logger.info(f"[reproduce] {len(content)} dataset instances ready "
+                f"({time.perf_counter() - t0:.0f} s)")
     # 2. which runs are missing
     tasks, kept, skipped = [], 0, 0
     for spec in specs:
@@ -137,11 +133,12 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
                              "dataset": {"name": spec.name, "private_seed": None},
                              "track": track, "seed": seed}
                     path = record_path(results, probe)
-                    if not force and _is_current(path, codes[m.name], content[(spec.name, seed)]):
+                    if not force and is_current(path, codes[m.name], content[(spec.name, seed)],
+                                                spec.overrides):
                         kept += 1
                     else:
                         tasks.append(Task(m, spec, seed, track))
-    say(f"[reproduce] {kept} records current, {len(tasks)} to run on {where}")
+    logger.info(f"[reproduce] {kept} records current, {len(tasks)} to run on {where}")
     # 3. run them; the records come back here and are written once each
     cmd = "smcbench reproduce" + (" --quick" if quick else "")
     Path(results).mkdir(parents=True, exist_ok=True)
@@ -155,23 +152,23 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
     failed = skipped
     done = 0
     t0 = time.perf_counter()
-    for i, recs, exc in ex.completed(pool, tk.run_task, described):
-        task = tasks[i]
-        if exc is not None:
-            recs = tk.failure_records(described[i], tk.one_line(exc))
-        for rec in recs:
-            write_record(results, rec)
-            done += 1
-            if rec["status"] != "ok":
-                failed += 1
-                note = f"error: {rec['error']['message']}"
-            else:
-                m = rec["metrics"]
-                note = (f"ARI {m['ari']:.3f}" if m.get("ari") is not None else
-                        f"VF {m.get('visual_field_accuracy') or 0:.3f}") + f", {m['bits_gained']:+.2f} bits"
-            say(f"[{done}/{len(tasks)} {time.perf_counter() - t0:.0f} s] {task.describe()}: {note}")
+    with progress.bar(len(tasks), "runs") as bar:
+        for i, recs, exc in ex.completed(pool, tk.run_task, described):
+            if exc is not None:
+                recs = tk.failure_records(described[i], tk.one_line(exc))
+            for rec in recs:
+                write_record(results, rec)
+                done += 1
+                bar.update()
+                if rec["status"] != "ok":
+                    failed += 1
+                    note = f"{tasks[i].describe()}: error: {rec['error']['message']}"
+                else:
+                    note = run_line(rec)
+                logger.info(f"[{done}/{len(tasks)} {time.perf_counter() - t0:.0f} s] {note}")
     if skipped:
-        say(f"[reproduce] {skipped} runs not attempted: {unprepared} instance(s) could not be prepared")
+        logger.error(f"[reproduce] {skipped} runs not attempted: {unprepared} instance(s) could "
+                     f"not be prepared")
     write_leaderboard(results, leaderboard, readme=readme, variants=quick)
-    say(f"[reproduce] wrote {leaderboard}")
+    logger.info(f"[reproduce] wrote {leaderboard}")
     return {"kept": kept, "run": len(tasks), "failed": failed}

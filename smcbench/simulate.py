@@ -11,6 +11,7 @@ with the public train split.
 from __future__ import annotations
 
 import hashlib
+import logging
 from typing import Callable, Iterator
 
 import numpy as np
@@ -18,6 +19,8 @@ import numpy as np
 from .spec import DatasetSpec
 from .worlds import OBS_COLUMNS
 from .worlds.base import Rollout, concat_columns
+
+logger = logging.getLogger(__name__)
 
 #: receives each block: ``sink(split, topic, columns)``
 Sink = Callable[[str, str, dict[str, np.ndarray]], None]
@@ -75,15 +78,13 @@ def _query_tables(qs) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
-def stream(spec: DatasetSpec, seed: int, sink: Sink,
-           test_seed: int | None = None, progress: Callable[[str], None] | None = None) -> None:
+def stream(spec: DatasetSpec, seed: int, sink: Sink, test_seed: int | None = None) -> None:
     """Run the world for both splits, passing each block to ``sink(split, topic, columns)``.
 
     The test split's child streams draw the test rollout and the queries.  A split is simulated
     block by block (:meth:`World.rollout_batches`) and only the columns its queries read are
     kept, so a long split never sits in memory whole.
     """
-    say = progress or (lambda msg: None)
     world = spec.make_world(seed)
     world_ss, train_ss, test_roll_ss, query_ss = _streams(seed, test_seed)
     setup = world.setup(np.random.default_rng(world_ss))
@@ -91,7 +92,7 @@ def stream(spec: DatasetSpec, seed: int, sink: Sink,
     hidden_setup = world.setup_truth(setup)
     kept: dict[str, list[Rollout]] = {}
     for split, ss in (("train", train_ss), ("test", test_roll_ss)):
-        say(f"simulating {split} split")
+        logger.info("simulating %s split", split)
         needs = world.query_needs
         kept[split] = [] if needs is None or split in needs else None
         for tables in _split_blocks(world, setup, split, np.random.default_rng(ss), kept[split]):
@@ -101,7 +102,7 @@ def stream(spec: DatasetSpec, seed: int, sink: Sink,
             sink(split, "/truth/static", static)
         if hidden_setup:
             sink(split, "/truth/setup", hidden_setup)
-    say("drawing prediction queries")
+    logger.info("drawing prediction queries")
     train = Rollout.concat(kept["train"]) if kept["train"] else None
     test = Rollout.concat(kept["test"])
     del kept
@@ -110,12 +111,12 @@ def stream(spec: DatasetSpec, seed: int, sink: Sink,
         sink("test", topic, cols)
 
 
-def simulate(spec: DatasetSpec, seed: int, test_seed: int | None = None,
-             progress: Callable[[str], None] | None = None) -> dict[str, dict[str, dict[str, np.ndarray]]]:
+def simulate(spec: DatasetSpec, seed: int,
+             test_seed: int | None = None) -> dict[str, dict[str, dict[str, np.ndarray]]]:
     """Run the world for both splits; return split -> topic -> columns (all in memory)."""
     parts: dict[str, dict[str, list[dict[str, np.ndarray]]]] = {s: {} for s in SPLITS}
     stream(spec, seed, lambda split, topic, cols: parts[split].setdefault(topic, []).append(cols),
-           test_seed=test_seed, progress=progress)
+           test_seed=test_seed)
     return {split: {t: concat_columns(blocks) for t, blocks in topics.items()}
             for split, topics in parts.items()}
 

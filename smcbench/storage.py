@@ -8,6 +8,7 @@ and checks it.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import re
 from contextlib import contextmanager
@@ -23,6 +24,8 @@ from .simulate import SPLITS, TOPICS, Sink, content_sha256
 from .spec import DatasetSpec, SpecError, resolve, standard_names
 from .versions import package_versions
 
+logger = logging.getLogger(__name__)
+
 #: the files an instance folder holds besides its manifest: exactly one log per split
 EXPECTED_FILES = tuple(f"{split}.mcap" for split in SPLITS)
 #: the libraries whose versions a manifest records (they shape the bytes or the content)
@@ -35,25 +38,26 @@ try:
 except ImportError:  # not a POSIX system: generation is still atomic, only not deduplicated
     fcntl = None
 
-#: lock file inside an instance folder, held while the instance is being generated
-LOCK_NAME = ".generate.lock"
-
 
 @contextmanager
 def instance_lock(folder: Path) -> Iterator[None]:
-    """An exclusive ``flock`` on the instance folder's lock file (threads and processes of one
-    machine, and NFSv4); where the file system has no locks, none (generation stays atomic)."""
+    """An exclusive ``flock`` on the instance folder itself (threads and processes of one
+    machine, and NFSv4), so no lock file is left in it; where the file system has no locks,
+    none (generation stays atomic)."""
     folder.mkdir(parents=True, exist_ok=True)
-    with open(folder / LOCK_NAME, "a") as f:
+    fd = os.open(folder, os.O_RDONLY)
+    try:
         try:
-            locked = fcntl is not None and fcntl.flock(f.fileno(), fcntl.LOCK_EX) is None
+            locked = fcntl is not None and fcntl.flock(fd, fcntl.LOCK_EX) is None
         except OSError:
             locked = False
         try:
             yield
         finally:
             if locked:
-                fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+                fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)
 
 
 class VerifyError(ValueError):
@@ -70,8 +74,8 @@ def instance_dir(spec: DatasetSpec, seed: int, root: Path | None = None) -> Path
     return (root or data_dir()) / f"{spec.instance_name}-s{seed}"
 
 
-def write_instance(folder: Path, spec: DatasetSpec, seed: int, fill: Callable[[Sink], None],
-                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+def write_instance(folder: Path, spec: DatasetSpec, seed: int,
+                   fill: Callable[[Sink], None]) -> dict[str, Any]:
     """Write an instance into ``folder`` from the blocks ``fill`` passes to its sink; return the
     manifest.
 
@@ -79,7 +83,6 @@ def write_instance(folder: Path, spec: DatasetSpec, seed: int, fill: Callable[[S
     last (atomically, synced), after every log is in place.  Temporary files of writers of
     this machine that died are removed first.
     """
-    say = progress or (lambda msg: None)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(folder)
@@ -96,7 +99,7 @@ def write_instance(folder: Path, spec: DatasetSpec, seed: int, fill: Callable[[S
         fill(sink)
         files, splits = {}, {}
         for split in SPLITS:
-            say(f"writing {split}.mcap")
+            logger.info("writing %s.mcap", split)
             log = logs[split]
             n_steps = log.rows["/obs"]
             meta = {"spec": json.dumps(spec.to_json(), sort_keys=True), "seed": str(seed),

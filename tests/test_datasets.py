@@ -174,7 +174,9 @@ def test_load_separates_observations_from_truth(small_instances):
     assert truth.steps["patch"].shape == (len(obs),)
     assert set(truth.to_pandas().columns) >= {"scene", "background", "patch", "elements_0"}
     df = obs.to_pandas()
-    assert list(df.columns[:4]) == ["t", "episode", "motor_0", "motor_1"] and len(df) == len(obs)
+    # columns named as the description names the body (objects: motors x, y; sensors e0..e8)
+    assert list(df.columns[:6]) == ["t", "episode", "x", "y", "d_x", "d_y"] and len(df) == len(obs)
+    assert list(df.columns[6:]) == obs.description["sensor_names"] == [f"e{i}" for i in range(9)]
     q = ds.queries()
     assert q.n_outcomes == len(q.alphabet["outcomes"]) + 1
     assert ds.answers().max() < q.n_outcomes
@@ -222,6 +224,11 @@ def test_cli_generate_info_and_export(tmp_path, capsys):
         msgs = list(make_reader(f).iter_messages(topics=["/obs"]))
     first = json.loads(msgs[0][2].data)
     assert len(msgs) == 50 and set(first) == {"t", "episode", "motor", "command", "sensor"}
+    # the export's DataEnd CRC is 0, "not computed" as MCAP defines it: info reads the file as a
+    # foreign MCAP (not as a corrupt smcbench log), by the mcap library's own CRC rules
+    code, info, err = run_main(capsys, "info", str(tmp_path / "fox.mcap"))
+    assert code == 0 and "CRC" not in err and "not an smcbench dataset log" in info, (info, err)
+    assert "/obs" in info and " 50 messages" in info
     assert run_main(capsys, "datasets")[1].count("wall-sweep-") == 8
 
 

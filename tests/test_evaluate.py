@@ -227,3 +227,27 @@ def test_every_option_of_every_command_has_help_text():
     missing = [f"{name} {opt.option_strings or opt.dest}" for name, p in sub.choices.items()
                for opt in p._actions if opt.help is None and opt.dest != "help"]
     assert not missing, missing
+
+
+def test_evaluate_resumes_keeping_current_records(tmp_path, caplog):
+    """A rerun keeps the records made by the same code on the same data and parameters (not
+    rewritten), runs what is missing, and ``force`` redoes them all."""
+    import logging
+    from conftest import SMALL
+    results = tmp_path / "results"
+    first = evaluate("@chance", "wall", seeds=[0], tracks=["known-k"], results=results,
+                     overrides=SMALL["wall"])
+    (path, _), = list(iter_records(results))
+    stamp, before = path.stat().st_mtime_ns, path.read_bytes()
+    with caplog.at_level(logging.INFO, logger="smcbench"):
+        again = evaluate("@chance", "wall", seeds=[0], tracks=["known-k", "unknown-k"],
+                         results=results, overrides=SMALL["wall"])
+    assert path.stat().st_mtime_ns == stamp and path.read_bytes() == before
+    assert again[0] == first[0] and again[1]["track"] == "unknown-k"
+    assert "keeping 1 finished record" in caplog.text
+    other = evaluate("@chance", "wall", seeds=[0], tracks=["known-k"], results=results,
+                     overrides={**SMALL["wall"], "evaluation.alpha": "0.5"})
+    assert other[0]["metrics"]["alpha"] == 0.5          # other parameters: run, not kept
+    forced = evaluate("@chance", "wall", seeds=[0], tracks=["known-k"], results=results,
+                      overrides=SMALL["wall"], force=True)
+    assert forced[0]["digest"] != other[0]["digest"] and read_record(path) == forced[0]

@@ -22,7 +22,6 @@ from smcbench.evaluate import TRACKS, evaluate
 from smcbench.storage import verify
 from smcbench.methods import MethodSpec
 from smcbench.records import iter_records, read_record, write_record
-from smcbench import reproduce as rp
 from smcbench.reproduce import reproduce
 from smcbench.spec import resolve
 
@@ -110,16 +109,15 @@ def test_reproduce_on_a_dask_cluster_writes_the_same_records_and_leaderboard(clu
     for world in ("wall", "objects", "retina"):    # the quick datasets, at the tests' small sizes
         cls = WORLDS[world]
         monkeypatch.setattr(cls, "quick_overrides", {**cls.quick_overrides, **SMALL[world]})
-    quiet = lambda msg: None  # noqa: E731
     local = reproduce(tmp_path / "local" / "results", tmp_path / "local" / "lb.md", quick=True,
-                      methods=(), jobs=2, progress=quiet)
+                      methods=(), jobs=2)
     remote = reproduce(tmp_path / "dask" / "results", tmp_path / "dask" / "lb.md", quick=True,
-                       methods=(), executor="dask", scheduler=address, progress=quiet)
+                       methods=(), executor="dask", scheduler=address)
     assert local == remote and local["failed"] == 0 and local["run"] > 0
     _assert_same(_records(tmp_path / "local" / "results"), _records(tmp_path / "dask" / "results"))
     assert (tmp_path / "local" / "lb.md").read_bytes() == (tmp_path / "dask" / "lb.md").read_bytes()
     again = reproduce(tmp_path / "dask" / "results", tmp_path / "dask" / "lb.md", quick=True,
-                      methods=(), executor="dask", scheduler=address, progress=quiet)
+                      methods=(), executor="dask", scheduler=address)
     assert again["kept"] == local["run"] and again["run"] == 0      # resumes by code + content
 
 
@@ -132,6 +130,8 @@ def test_two_workers_generating_one_instance_at_once_agree(tmp_path, monkeypatch
     (folder,) = list(tmp_path.iterdir())
     assert verify(folder)["content_sha256"] == infos[0]["content_sha256"]
     assert not list(folder.glob(".*.tmp"))
+    # the lock is the folder itself: nothing is left in it but the logs and the manifest
+    assert sorted(p.name for p in folder.iterdir()) == ["manifest.json", "test.mcap", "train.mcap"]
 
 
 def _task(method="@truth", **kw):

@@ -90,14 +90,14 @@ def test_same_records_give_the_same_bytes(quick_results, tmp_path):
 @pytest.mark.slow   # the one end-to-end run of `reproduce --quick`: 6 instances, 48 scored runs
 def test_reproduce_quick_resumes_and_recomputes_only_what_is_missing(tmp_path):
     results, board = tmp_path / "results", tmp_path / "leaderboard.md"
-    counts = reproduce(results, board, quick=True, jobs=2, methods=(), progress=lambda msg: None)
+    counts = reproduce(results, board, quick=True, jobs=2, methods=())
     assert counts["failed"] == 0 and counts["run"] == len(REFERENCES) * 6 * len(TRACKS)
     text = board.read_text()
     assert "## wall — known-k" in text and "## Difficulty sweep" in text
     recs = sorted(p for p, _ in iter_records(results))
     victim = recs[len(recs) // 2]
     victim.unlink()
-    counts = reproduce(results, board, quick=True, methods=(), progress=lambda msg: None)
+    counts = reproduce(results, board, quick=True, methods=())
     assert counts["run"] == 1 and counts["kept"] == len(recs) - 1
     assert victim.exists() and board.read_text() == text
 

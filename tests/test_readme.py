@@ -1,0 +1,27 @@
+"""The README's two commands are what CI and users run: CI calls the test command verbatim, and
+the two commands do not share a virtual environment."""
+from __future__ import annotations
+
+import re
+
+from conftest import ROOT
+
+
+def _commands() -> list[str]:
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## The two commands", 1)[1].split("\n## ", 1)[0]
+    return [b.strip() for b in re.findall(r"```bash\n(.*?)```", section, re.S)]
+
+
+def test_ci_runs_the_readme_test_command_verbatim():
+    main, tests = _commands()
+    ci = (ROOT / ".ci" / "run").read_text().strip().splitlines()[-1].strip()
+    assert ci == tests and "pytest" in tests and "reproduce" in main
+
+
+def test_the_two_commands_use_separate_fresh_environments():
+    main, tests = _commands()
+    env_main = re.search(r"python3 -m venv (\S+)", main).group(1)
+    env_tests = re.search(r"python3 -m venv (\S+)", tests).group(1)
+    assert env_main != env_tests
+    assert f"rm -rf {env_tests}" in tests      # the test environment is made anew each time
