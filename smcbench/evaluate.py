@@ -164,7 +164,8 @@ def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], s
             logger.info(f"keeping {len(tasks) - len(todo)} finished record(s) made by the same "
                         f"code on the same data (--force to redo them)")
     done, total = 0, len(todo) * (len(tracks) if private_seed else 1)
-    logger.info(f"running {mspec.label}: {total} run(s) on {ex.executor_label(pool)}")
+    if total:
+        logger.info(f"running {mspec.label}: {total} run(s) on {ex.executor_label(pool)}")
     with progress.bar(total, mspec.label) as bar:
         for j, recs, exc in ex.completed(pool, tk.run_task, [tasks[i] for i in todo]):
             i = todo[j]
