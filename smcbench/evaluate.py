@@ -24,23 +24,31 @@ from .evaluation.references import REFERENCES
 from .evaluation.run import TRACKS, run_one
 from .evaluation.scoring import score
 from .methods import MethodSpec
-from .records import is_current, read_record, record_path, write_record
-from .spec import DatasetSpec, resolve
+from .records import Record, is_current, read_record, record_path, write_record
+from .spec import DatasetSpec, SpecError, resolve
+from .worlds import WORLDS
 
 logger = logging.getLogger(__name__)
 
 
-def run_line(rec: dict[str, Any]) -> str:
-    """One line saying what a record is and how it ended: its headline score, or its failure."""
-    head = f"{rec['dataset']['name']} seed {rec['seed']} {rec['track']} {rec['method']['label']}"
-    if rec["status"] != "ok":
-        return f"{head}: failed at {rec['error']['stage']} (see the error below)"
-    m, t = rec["metrics"], rec.get("timing") or {}
-    score = (f"ARI {m['ari']:.3f}" if m.get("ari") is not None else
-             f"VF {m['visual_field_accuracy']:.3f}" if m.get("visual_field_accuracy") is not None
-             else "no headline score")
-    took = t.get("wall_s") if t.get("wall_s") is not None else t.get("fit_s")
-    return f"{head}: {score}, {m['bits_gained']:+.2f} bits" + (f", {took:.1f} s" if took else "")
+def run_line(rec: Record | dict[str, Any]) -> str:
+    """One line saying what a record is and how it ended: its world's headline score, its bits
+    gained and its time, or where it failed."""
+    r = Record.from_dict(rec)
+    head = f"{r.dataset.name} seed {r.seed} {r.track} {r.method.label}"
+    if not r.ok:
+        return f"{head}: failed at {r.error.stage if r.error else '?'} (see the error below)"
+    try:
+        world = WORLDS[resolve(r.dataset.name).world]
+        name, title = world.headline, world.headline_title
+    except (SpecError, KeyError):
+        name, title = "ari", "ARI"
+    value = r.metric(name)
+    score = f"{title} {value:.3f}" if isinstance(value, (int, float)) else "no headline score"
+    took = r.timing.get("wall_s") if r.timing.get("wall_s") is not None else r.timing.get("fit_s")
+    bits = r.metric("bits_gained")
+    return (f"{head}: {score}" + (f", {bits:+.2f} bits" if isinstance(bits, (int, float)) else "")
+            + (f", {took:.1f} s" if took else ""))
 
 
 def parse_seeds(text: str) -> list[int]:

@@ -28,7 +28,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from .files import atomic_write
-from .records import RecordError, iter_records, validate
+from .records import Record, RecordError, iter_records, validate
 from .spec import SpecError, dataset_names, resolve
 from .statistics import format_rank, rank_column, t_interval
 from .worlds import WORLDS
@@ -182,7 +182,16 @@ VERIFIED_MARK = " ✓ verified"
 UNSIGNED_PRIVATE_MARK = " (private seed, unsigned)"
 
 
-def _never(rec: dict) -> bool:
+#: what the leaderboard's functions take: typed records, or their JSON objects
+RecordLike = Any
+
+
+def _typed(records: Iterable[RecordLike]) -> list[Record]:
+    """Records as :class:`~smcbench.records.Record` (JSON objects are validated on the way)."""
+    return [Record.from_dict(r) for r in records]
+
+
+def _never(rec: RecordLike) -> bool:
     return False
 
 
@@ -191,43 +200,41 @@ def verifier(records: Iterable[dict], keys=None) -> Callable[[dict], bool]:
     the maintainers').  A signature that does not verify raises :class:`LeaderboardError`."""
     from .signing import keyring, verify_record
     ring, ok = None, set()
-    for r in records:
-        if "signature" not in r:
+    for r in _typed(records):
+        if not r.signed:
             continue
         ring = keyring(keys) if ring is None else ring
-        where = (f"record {r['dataset'].get('name')} s{r.get('seed')} {r.get('track')} "
-                 f"{r['method'].get('label')}")
+        where = f"record {r.dataset.name} s{r.seed} {r.track} {r.method.label}"
         try:
-            signer = verify_record(r, ring, where=where)
+            signer = verify_record(r.to_dict(), ring, where=where)
         except RecordError as exc:
             raise LeaderboardError(str(exc)) from None
-        if signer is not None and r["dataset"].get("private_seed") is not None:
-            ok.add(id(r))
-    return (lambda r: id(r) in ok) if ok else _never
+        if signer is not None and r.dataset.private:
+            ok.add(r.digest)
+    return (lambda r: Record.from_dict(r).digest in ok) if ok else _never
 
 
 class Row:
     """One method (name + hyper-parameters; public, private-seed, or verified) on one dataset
     and track."""
 
-    def __init__(self, recs: list[dict], verified: bool = False, key: tuple = ()):
-        self.recs = sorted(recs, key=lambda r: r["seed"])
-        self.ok = [r for r in self.recs if r["status"] == "ok"]
-        m = self.recs[0]["method"]
-        self.name, self.label, self.params = m["name"], m["label"], m["params"]
-        self.reference = bool(m.get("reference"))
-        self.code = m.get("code", "")
-        self.private = self.recs[0]["dataset"].get("private_seed") is not None
+    def __init__(self, recs: list[RecordLike], verified: bool = False, key: tuple = ()):
+        self.recs = sorted(_typed(recs), key=lambda r: r.seed)
+        self.ok = [r for r in self.recs if r.ok]
+        m = self.recs[0].method
+        self.name, self.label, self.params = m.name, m.label, m.params
+        self.reference = m.reference
+        self.code = m.code
+        self.private = self.recs[0].dataset.private
         self.verified = verified
         self.key = key
 
     def metric(self, key):
-        return [r["metrics"].get(key) for r in self.ok]
+        return [r.metric(key) for r in self.ok]
 
     def scores(self, key) -> dict[int, float]:
         """seed -> score of the ok records (paired by seed number)."""
-        return {r["seed"]: r["metrics"].get(key) for r in self.ok
-                if r["metrics"].get(key) is not None}
+        return {r.seed: r.metric(key) for r in self.ok if r.metric(key) is not None}
 
     def seeds(self) -> str:
         """Seeds with a result, and the failed runs: ``4 (1 failed)``."""
@@ -255,18 +262,18 @@ class Row:
 
 def _rows(recs: Iterable[dict], verified: Callable[[dict], bool] = _never) -> list[Row]:
     """Rows of one section: a verified and an unverified record never share one."""
-    groups: dict[tuple, list[dict]] = defaultdict(list)
-    for r in recs:
-        key = (r["method"]["name"], repr(sorted(r["method"]["params"].items())),
-               r["dataset"].get("private_seed") is not None, verified(r))
+    groups: dict[tuple, list[Record]] = defaultdict(list)
+    for r in _typed(recs):
+        key = (r.method.name, repr(sorted(r.method.params.items())), r.dataset.private,
+               verified(r))
         groups[key].append(r)
     return [Row(v, verified=k[3], key=k) for k, v in sorted(groups.items())]
 
 
 def _sections(records: list[dict]) -> dict[tuple[str, str], list[dict]]:
-    out: dict[tuple[str, str], list[dict]] = defaultdict(list)
-    for r in records:
-        out[(r["dataset"]["name"], r["track"])].append(r)
+    out: dict[tuple[str, str], list[Record]] = defaultdict(list)
+    for r in _typed(records):
+        out[(r.dataset.name, r.track)].append(r)
     return dict(sorted(out.items(), key=lambda kv: (_dataset_order(kv[0][0]), kv[0][1])))
 
 
@@ -298,7 +305,7 @@ class Section:
         rows = _rows(recs, verified)
         self.refs = sorted([r for r in rows if r.reference], key=lambda r: r.sort_key(self.world))
         methods = [r for r in rows if not r.reference]
-        attempted = max((len({x["seed"] for x in r.recs}) for r in methods), default=0)
+        attempted = max((len({x.seed for x in r.recs}) for r in methods), default=0)
         self.required = min(REQUIRED_SEEDS, attempted)
         self.incomplete: dict[Row, str] = {}
         complete = []
@@ -365,10 +372,10 @@ def section_table(name: str, track: str, recs: list[dict],
             + ["NLL (nats)", "bits gained", "fit (s)", "peak MiB", "seeds", "smcbench", "date"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in sec.methods + sec.unranked + sec.refs:
-        fit = [r["timing"].get("fit_s") for r in row.ok]
-        mem = [r["timing"].get("peak_memory_mb") for r in row.ok]
-        versions = md_cell(", ".join(sorted({r["versions"]["smcbench"] for r in row.recs})))
-        date = md_cell(max(r.get("date", "") for r in row.recs))
+        fit = [r.timing.get("fit_s") for r in row.ok]
+        mem = [r.timing.get("peak_memory_mb") for r in row.ok]
+        versions = md_cell(", ".join(sorted({r.versions["smcbench"] for r in row.recs})))
+        date = md_cell(max(r.date for r in row.recs))
         common = [_iv(row.metric("nll_nats")), _iv(row.metric("bits_gained"), signed=True),
                   _iv(fit, 1), _iv(mem, 0), row.seeds(), versions, date]
         head_vals = [v for v in row.metric(world.headline) if v is not None]
@@ -414,6 +421,7 @@ INCOMPLETE_TITLE = "## Incomplete entries (not ranked in the summary)"
 
 def _board(records: list[dict], keys=None) -> tuple[str, list[str]]:
     """The markdown and one warning line per incomplete entry."""
+    records = _typed(records)
     verified = verifier(records, keys)
     sections = [Section(name, track, recs, verified)
                 for (name, track), recs in _sections(records).items()]
@@ -522,7 +530,8 @@ def headline(records: list[dict], verified: Callable[[dict], bool] = _never,
     a method not ranked there (:class:`Section`).  Verified records (``verified(rec)``) make
     their own rows, marked ✓.
     """
-    names = [n for n in HEADLINE if any(r["dataset"]["name"] == n for r in records)]
+    records = _typed(records)
+    names = [n for n in HEADLINE if any(r.dataset.name == n for r in records)]
     if sections is None:
         sections = [Section(n, t, recs, verified) for (n, t), recs in _sections(records).items()]
     cols = []
@@ -575,12 +584,12 @@ def headline(records: list[dict], verified: Callable[[dict], bool] = _never,
 def sweep_table(records: list[dict], verified: Callable[[dict], bool] = _never) -> list[str]:
     pts = defaultdict(lambda: defaultdict(list))
     ratios = set()
-    for r in records:
-        m = re.fullmatch(r"wall-sweep-([0-9.]+)", r["dataset"]["name"])
-        if m and r["track"] == "known-k" and r["status"] == "ok":
+    for r in _typed(records):
+        m = re.fullmatch(r"wall-sweep-([0-9.]+)", r.dataset.name)
+        if m and r.track == "known-k" and r.ok:
             ratio = float(m.group(1))
             ratios.add(ratio)
-            pts[(r["method"]["label"], verified(r))][ratio].append(r["metrics"]["ari"])
+            pts[(r.method.label, verified(r))][ratio].append(r.metric("ari"))
     if not ratios:
         return []
     cols = sorted(ratios)
@@ -605,21 +614,22 @@ def run_table(records: list[dict], keys=None) -> tuple[list[str], list[list[Any]
     a fixed order (dataset as in the leaderboard, track, method, seed), so the same records
     give the same table.
     """
+    records = _typed(records)
     verified = verifier(records, keys)
     fixed = set(RUN_COLUMNS) | set(RUN_TAIL)
-    metrics = sorted({k for r in records for k in r["metrics"]})
+    metrics = sorted({k for r in records for k in r.metrics})
     names = [f"metric:{m}" if m in fixed else m for m in metrics]
     rows = []
     for r in records:
-        m, d = r["method"], r["dataset"]
-        row = [d["name"], r["track"], m["label"], m["name"],
-               json.dumps(m["params"], sort_keys=True, ensure_ascii=False), bool(m["reference"]),
-               bool(verified(r)), d.get("private_seed") is not None, r["seed"], r["status"]]
-        row += [r["metrics"].get(k) for k in metrics]
-        row += [r["timing"].get("fit_s"), r["timing"].get("peak_memory_mb"),
-                m.get("code_sha256"), d.get("content_sha256")]
-        rows.append((_dataset_order(d["name"]), r["track"], m["label"], m["name"], row[4],
-                     row[6], row[7], r["seed"], r["status"], r.get("digest", ""), row))
+        m, d = r.method, r.dataset
+        row = [d.name, r.track, m.label, m.name,
+               json.dumps(m.params, sort_keys=True, ensure_ascii=False), m.reference,
+               bool(verified(r)), d.private, r.seed, r.status]
+        row += [r.metric(k) for k in metrics]
+        row += [r.timing.get("fit_s"), r.timing.get("peak_memory_mb"), m.code_sha256,
+                d.content_sha256]
+        rows.append((_dataset_order(d.name), r.track, m.label, m.name, row[4],
+                     row[6], row[7], r.seed, r.status, r.digest, row))
     rows.sort(key=lambda x: x[:-1])
     return list(RUN_COLUMNS) + names + list(RUN_TAIL), [x[-1] for x in rows]
 

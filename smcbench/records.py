@@ -14,8 +14,9 @@ import hashlib
 import json
 import math
 import re
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Iterator, Mapping
 
 from .files import atomic_write, read_json_object
 
@@ -200,3 +201,118 @@ def iter_records(root: Path) -> Iterator[tuple[Path, dict[str, Any]]]:
         if path.name.startswith("."):
             continue
         yield path, read_record(path)
+
+
+# -- typed records -----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class MethodInfo:
+    """Who made a record: the method's name, label, hyper-parameters and code."""
+
+    name: str
+    label: str
+    params: Mapping[str, Any]
+    reference: bool
+    code_sha256: str
+    code: str
+
+
+@dataclass(frozen=True)
+class DatasetInfo:
+    """The instance a record was made on."""
+
+    name: str
+    version: str
+    content_sha256: str
+    seed: int | None = None
+    instance: str = ""
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+    private_seed: int | None = None
+
+    @property
+    def private(self) -> bool:
+        """A verification run: fresh seeds drawn by the worker."""
+        return self.private_seed is not None
+
+
+@dataclass(frozen=True)
+class RunError:
+    """Where and why a run failed."""
+
+    stage: str
+    message: str
+    log_tail: str = ""
+    traceback: str = ""
+
+
+@dataclass(frozen=True)
+class Record:
+    """One result record as a typed, read-only object (the JSON file is its serial form).
+
+    ``Record.from_disk(path)`` reads, checks the digest and validates every field
+    (:func:`read_record`, :func:`validate`); ``to_disk(root)`` writes it back sealed, at its
+    :func:`record_path`; ``to_dict()`` is the JSON object, unchanged, that digests and
+    signatures are computed over.
+    """
+
+    method: MethodInfo
+    dataset: DatasetInfo
+    track: str
+    seed: int
+    status: str
+    metrics: Mapping[str, float | str | None]
+    timing: Mapping[str, float | None]
+    versions: Mapping[str, str]
+    date: str
+    command: str = ""
+    n_contingencies: int | None = None
+    error: RunError | None = None
+    digest: str = ""
+    signed: bool = False
+    raw: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def metric(self, name: str) -> float | str | None:
+        """A metric's value, or None where the record has none (a failed run has none)."""
+        return self.metrics.get(name)
+
+    @classmethod
+    def from_dict(cls, rec: Mapping[str, Any], where: Path | str = "record") -> "Record":
+        """The typed record of a JSON object (validated; :class:`RecordError` names ``where``)."""
+        if isinstance(rec, Record):
+            return rec
+        validate(dict(rec), where)
+        m, d = rec["method"], rec["dataset"]
+        err = rec.get("error")
+        return cls(
+            method=MethodInfo(m["name"], m["label"], dict(m["params"]), bool(m["reference"]),
+                              m["code_sha256"], m["code"]),
+            dataset=DatasetInfo(d["name"], str(d["version"]), d["content_sha256"], d.get("seed"),
+                                d.get("instance", ""), dict(d.get("overrides") or {}),
+                                d.get("private_seed")),
+            track=rec["track"], seed=int(rec["seed"]), status=rec["status"],
+            metrics=dict(rec["metrics"]), timing=dict(rec["timing"]),
+            versions=dict(rec["versions"]), date=rec["date"], command=str(rec.get("command", "")),
+            n_contingencies=rec.get("n_contingencies"),
+            error=None if not err else RunError(str(err.get("stage", "")),
+                                                str(err.get("message", "")),
+                                                str(err.get("log_tail", "")),
+                                                str(err.get("traceback", ""))),
+            digest=str(rec.get("digest", "")), signed="signature" in rec, raw=dict(rec))
+
+    @classmethod
+    def from_disk(cls, path: Path) -> "Record":
+        return cls.from_dict(read_record(Path(path)), path)
+
+    def to_dict(self) -> dict[str, Any]:
+        return json.loads(json.dumps(self.raw))
+
+    def to_disk(self, root: Path) -> Path:
+        return write_record(Path(root), self.to_dict())
+
+
+def load(root: Path) -> list[Record]:
+    """Every record under ``root``, typed and validated, in sorted path order."""
+    return [Record.from_dict(rec, path) for path, rec in iter_records(root)]

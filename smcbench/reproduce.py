@@ -25,7 +25,7 @@ from .methods import MethodSpec
 from .evaluation import sandbox
 from .evaluation.confinement import protect_self, remove_stale_cgroups
 from .files import remove_stale_temporaries
-from .records import is_current, record_path, write_record
+from .records import Record, is_current, record_path, write_record
 from .spec import DatasetSpec, resolve, standard_names
 from .worlds import WORLDS
 
@@ -160,9 +160,10 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
                 write_record(results, rec)
                 done += 1
                 bar.update()
-                if rec["status"] != "ok":
+                typed = Record.from_dict(rec)
+                if not typed.ok:
                     failed += 1
-                    note = f"{tasks[i].describe()}: error: {rec['error']['message']}"
+                    note = f"{tasks[i].describe()}: error: {typed.error.message if typed.error else ''}"
                 else:
                     note = run_line(rec)
                 logger.info(f"[{done}/{len(tasks)} {time.perf_counter() - t0:.0f} s] {note}")

@@ -9,7 +9,7 @@ import pytest
 
 from smcbench.evaluate import TRACKS
 from smcbench.leaderboard import LeaderboardError, load_records, render, write_leaderboard
-from smcbench.records import SCHEMA, iter_records, seal, validate, write_record
+from smcbench.records import SCHEMA, RecordError, iter_records, seal, validate, write_record
 from smcbench.reproduce import reproduce
 from smcbench.evaluation.references import REFERENCES
 from smcbench.spec import resolve
@@ -140,3 +140,21 @@ def test_leaderboard_refuses_untrustworthy_records_naming_the_file(quick_results
 def test_standard_leaderboard_refuses_quick_variants(quick_results):
     with pytest.raises(LeaderboardError, match="non-standard variant"):
         load_records(quick_results / "results")
+
+
+def test_records_are_typed_objects_that_round_trip(tmp_path, quick_results):
+    """``Record.from_disk`` validates and types a record; ``to_disk`` writes the same JSON back
+    (its digest, and so a signature, still hold); the leaderboard renders typed records as it
+    renders their JSON objects."""
+    from smcbench.records import Record, load, read_record
+    recs = load(quick_results / "results")
+    r = recs[0]
+    assert isinstance(r, Record) and r.ok and r.method.reference and not r.dataset.private
+    assert r.metric("nll_nats") == r.metrics["nll_nats"] and r.metric("no such metric") is None
+    path = r.to_disk(tmp_path)
+    assert read_record(path) == r.to_dict() and Record.from_disk(path) == r
+    assert render(recs) == render([x.to_dict() for x in recs])
+    bad = r.to_dict()
+    bad["seed"] = "zero"
+    with pytest.raises(RecordError, match="field 'seed'"):
+        Record.from_dict(bad, "x.json")
