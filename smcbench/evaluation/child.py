@@ -62,10 +62,12 @@ def main(reply_fd: int) -> None:
     meta: dict[str, Any] = {}
     arrays: dict[str, np.ndarray] = {}
     own: list[str] = []                  # the method's own folders, for the error's frame
+    method_name = ""
     try:
         job, data = wire.read_message(sys.stdin.buffer, max_header=1 << 26)
         sys.stdin.close()
         own = [str(p) for p in job.get("keep", [])]
+        method_name = str(job.get("name", ""))
         if job.get("self_limits"):           # no cgroup here: per-process limits only
             limit = int(job["memory_limit_mb"]) << 20
             resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
@@ -118,7 +120,7 @@ def main(reply_fd: int) -> None:
         meta, arrays = {"ok": False, "stage": stage,
                         "error": "exceeded the memory limit (MemoryError)"}, {}
     except BaseException as exc:  # noqa: BLE001 - everything a method raises is reported
-        meta, arrays = {"ok": False, "stage": stage, **_error(exc, own)}, {}
+        meta, arrays = {"ok": False, "stage": stage, **_error(exc, own, method_name)}, {}
     try:
         wire.write_message(reply, meta, arrays)
         reply.close()
@@ -127,15 +129,26 @@ def main(reply_fd: int) -> None:
     os._exit(0)  # skip interpreter teardown: nothing a method registered runs after the reply
 
 
-def _error(exc: BaseException, own: list[str]) -> dict[str, str]:
-    """The error as one line naming the last frame in the method's own folders (``own``; the
-    innermost frame if none is there, e.g. a line of a library), and the whole traceback."""
+def _error(exc: BaseException, own: list[str], name: str = "") -> dict[str, str]:
+    """The error as one line naming the last frame in the method's own folders (``own``, by its
+    full path; else the innermost frame, e.g. a line of a library, by its last two path parts),
+    and the whole traceback.  smcbench's own errors about the method (a constructor that
+    rejects the protocol's arguments) are their message alone: the evaluator names the method."""
+    full = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    msg = str(exc).splitlines()[0] if str(exc) else ""
+    if type(exc).__name__ == "MethodError":
+        prefix = f"method {name!r}: "
+        return {"error": (msg[len(prefix):] if msg.startswith(prefix) else msg)[:300],
+                "traceback": full[-4000:]}
     tb = traceback.extract_tb(exc.__traceback__)
     mine = [f for f in tb if any(f.filename.startswith(d.rstrip("/") + "/") for d in own)]
     frame = (mine or tb)[-1] if tb else None
-    where = f" at {os.path.basename(frame.filename)}:{frame.lineno}" if frame else ""
-    msg = str(exc).splitlines()[0] if str(exc) else ""
-    full = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    if frame is None:
+        where = ""
+    elif mine:
+        where = f" at {frame.filename}:{frame.lineno}"
+    else:
+        where = f" at {os.sep.join(frame.filename.split(os.sep)[-2:])}:{frame.lineno}"
     return {"error": f"{type(exc).__name__}: {msg}{where}"[:300], "traceback": full[-4000:]}
 
 

@@ -30,8 +30,9 @@ EXPECTED_OUTPUT_FORMAT = {
     "predict_log_proba(queries)": "optional; numpy.ndarray of float dtype, shape (len(queries), "
                                   "queries.n_outcomes), finite, each row's logsumexp = 0",
     "summary_": "optional attribute after fit: dict of JSON scalars (k, inflation, ...), recorded",
-    "visual_field_map()": "optional, retina only; numpy.ndarray of integer dtype, shape "
-                          "(n_saccades, n_fields), entries in [-1, n_fields)",
+    "visual_field_map()": "required where the world scores a visual-field map (retina), else "
+                          "not called; numpy.ndarray of integer dtype, shape (n_saccades, "
+                          "n_fields), entries in [-1, n_fields)",
 }
 
 
@@ -215,7 +216,11 @@ def check_outputs(outputs: dict[str, Any], expected: Expected) -> dict[str, Any]
     if "log_proba" in outputs:
         out["log_proba"] = check_log_proba(outputs["log_proba"], expected.n_queries,
                                            expected.n_outcomes)
-    if "visual_field_map" in outputs and expected.map_shape is not None:
+    if expected.map_shape is not None:
+        if "visual_field_map" not in outputs:   # its headline would be missing, silently
+            raise OutputError(f"this world is scored by the method's visual-field map: define "
+                              f"visual_field_map() returning an integer array of shape "
+                              f"{tuple(expected.map_shape)} (see EXPECTED_OUTPUT_FORMAT)")
         out["visual_field_map"] = check_map(outputs["visual_field_map"], expected.map_shape)
     if "summary" in outputs:
         out["summary"] = check_summary(outputs["summary"])
