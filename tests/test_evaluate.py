@@ -200,7 +200,7 @@ def test_an_error_inside_a_library_names_the_users_own_line_and_keeps_the_traceb
     rec = _one("RaisesInsideALibrary")
     assert rec["status"] == "error" and rec["error"]["stage"] == "fit"
     line = next(i for i, t in enumerate(Path(BAD).read_text().splitlines(), 1) if "n_clusters=-3" in t)
-    assert rec["error"]["message"].endswith(f"at methods_bad.py:{line}"), rec["error"]["message"]
+    assert rec["error"]["message"].endswith(f"at {BAD}:{line}"), rec["error"]["message"]
     tb = rec["error"]["traceback"]
     assert "Traceback" in tb and "sklearn" in tb and "n_clusters=-3" in tb
 
