@@ -15,8 +15,6 @@ import json
 import sys
 import time
 
-sys.path[:0] = ["/work/research13", "/work/research13/snapshot"]
-
 import numpy as np  # noqa: E402
 import scipy.sparse as sp  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
@@ -27,7 +25,8 @@ import shortcuts  # noqa: E402
 reliefwall.install()
 from smcbench import metrics, partition  # noqa: E402
 from smcbench.dataset import in_memory  # noqa: E402
-from smcbench.scoring import score  # noqa: E402
+from smcbench.evaluation.instance import Instance  # noqa: E402
+from smcbench.evaluation.scoring import score  # noqa: E402
 from smcbench.spec import resolve  # noqa: E402
 
 from wall_measure import OUT, SETTINGS  # noqa: E402
@@ -65,9 +64,9 @@ def tangent_labels(theta: np.ndarray, s: np.ndarray, k: int, seed: int, n_sub: i
 
 def run(setting: str, seed: int) -> dict:
     name, over = SETTINGS[setting]
-    ds = in_memory(resolve(name, over), seed)
-    train, test = ds.observations("train"), ds.observations("test")
-    k = ds.world.n_contingencies
+    inst = Instance(in_memory(resolve(name, over), seed))
+    train, test = inst.train, inst.test
+    k = inst.world.n_contingencies
     t0 = time.time()
     th, s = train.motor[:, 0], train.sensor[:, 0]
     sub, lab = tangent_labels(th, s, k, seed)
@@ -75,8 +74,8 @@ def run(setting: str, seed: int) -> dict:
     out = {"labels_train": shortcuts.nearest_label(ref, lab, np.column_stack([th, s])),
            "labels_test": shortcuts.nearest_label(ref, lab, np.column_stack([test.motor[:, 0],
                                                                                test.sensor[:, 0]]))}
-    m = score(ds, out, "heldout", {})
-    row = {"ari": metrics.ari(ds.truth("test").steps["wall"], out["labels_test"]),
+    m = score(inst, out, "heldout")
+    row = {"ari": metrics.ari(inst.test_truth.steps["wall"], out["labels_test"]),
            "bits": m["bits_gained"], "seconds": round(time.time() - t0, 1)}
     print(setting, seed, row, flush=True)
     return row

@@ -34,18 +34,18 @@ def objects_scores(patch: np.ndarray, labels: np.ndarray) -> dict[str, float]:
             "balanced_headline": float((metrics.ari(p[obj], l_[obj]) + bal) / 2)}
 
 
-def query_leak(ds) -> dict[str, float]:
+def query_leak(inst) -> dict[str, float]:
     """Share of queries whose answer sits in the test observations (wall: same wall segment).
 
     Wall: some other test step of the same episode and the same uninterrupted wall segment
     (truth) read within 0.01 rad of the target angle, in the answer's outcome bin.
     Objects / retina: measured by the lookup shortcut (its hit rate), not here.
     """
-    if ds.world.name != "wall":
+    if inst.world.name != "wall":
         return {}
-    test, q = ds.observations("test"), ds.queries()
-    wall = ds.truth("test").steps["wall"]
-    ans = ds.answers()
+    test, q = inst.test, inst.queries
+    wall = inst.test_truth.steps["wall"]
+    ans = inst.answers
     seg = np.cumsum(np.r_[True, (wall[1:] != wall[:-1]) | (test.episode[1:] != test.episode[:-1])])
     motor, sensor = test.motor[:, 0], test.sensor[:, 0]
     edges = np.asarray(q.alphabet["outcome_edges"])

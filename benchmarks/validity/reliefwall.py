@@ -10,6 +10,8 @@ and interleave, and no few-parameter family describes them.
 
 Use :func:`install` to register it as the ``wall`` world in this process only (the package is
 not modified): ``smcbench.spec.resolve("wall", overrides)`` then accepts the new parameters.
+It inherits the wall's evaluator methods: the implied predictor (motor-angle context, this
+class's ``outcome_bin``), the scored steps (truth column ``wall``) and the ``@oracle`` row.
 """
 from __future__ import annotations
 
@@ -18,7 +20,7 @@ from typing import ClassVar, Iterator, Mapping
 
 import numpy as np
 
-from smcbench.worlds import WORLDS
+from smcbench import worlds
 from smcbench.worlds.base import QuerySet, Rollout
 from smcbench.worlds.policies import Babbling
 from smcbench.worlds.wall import Wall
@@ -123,8 +125,12 @@ class ReliefWall(Wall):
 
 
 def install() -> None:
-    """Register :class:`ReliefWall` as this process's ``wall`` world (nothing is written)."""
-    WORLDS["wall"] = ReliefWall
+    """Register :class:`ReliefWall` as this process's ``wall`` world (nothing is written).
+
+    The paper's worlds cannot be replaced through the ``smcbench.worlds`` entry points, so the
+    registry's built-in table is changed, in this process only.
+    """
+    worlds.BUILT_IN["wall"] = ReliefWall
 
 
 def bayes_single_reading(world: ReliefWall, setup: Mapping[str, np.ndarray], motor: np.ndarray,

@@ -10,7 +10,7 @@ Methods measured (retina with saccade 3 px, squares and noise scenes, 300 train 
 * @marginal / description-only with command ids only: all -1 (it cannot know the geometry);
 * pixel-correlation (transition method): for each saccade, the before-pixel whose value best
   correlates with each after-pixel over train transitions, kept where correlation > 0.95;
-* the field-level map of today's baseline (baselines/spectral.py as is) expanded to pixels
+* the field-level map of today's baseline (smcbench.baselines.spectral as is) expanded to pixels
   (every pixel of field b mapped to the same pixel of its source field a): partial credit;
 * half-right: the truth on 4 of the 8 saccades, -1 on the others.
 """
@@ -20,12 +20,10 @@ import json
 import sys
 from pathlib import Path
 
-sys.path[:0] = ["/work/research13", "/work/research13/snapshot"]
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from smcbench.dataset import in_memory  # noqa: E402
-from smcbench.spec import resolve  # noqa: E402
+from smcbench.dataset import in_memory
+from smcbench.spec import resolve
 
 
 def true_pixel_map(camera: int, commands: np.ndarray) -> np.ndarray:
@@ -70,11 +68,12 @@ def field_to_pixels(field_map: np.ndarray, fields: np.ndarray) -> np.ndarray:
     return out
 
 
-def run(seed: int) -> list[dict]:
-    from baselines.spectral import Spectral
+def run(seed: int, extra: dict | None = None) -> list[dict]:
+    """Both scene kinds of one seed; ``extra``: further overrides (e.g. sizes)."""
+    from smcbench.baselines.spectral import Spectral
     rows = []
     for kind in ("squares", "noise"):
-        ds = in_memory(resolve("retina", {"saccade": 3, "kind": kind}), seed)
+        ds = in_memory(resolve("retina", {"saccade": 3, "kind": kind, **(extra or {})}), seed)
         w, train = ds.world, ds.observations("train")
         truth = true_pixel_map(w.camera, w.commands)
         model = Spectral(seed=seed, n_contingencies=w.n_contingencies).fit(train)
@@ -95,7 +94,7 @@ def run(seed: int) -> list[dict]:
 
 
 if __name__ == "__main__":
-    out = Path("/work/research13/results/retina_graded.json")
+    out = Path(__file__).resolve().parent / "results" / "retina_graded.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     allrows = json.loads(out.read_text()) if out.exists() else []
     for s in sys.argv[1:]:

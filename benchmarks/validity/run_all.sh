@@ -1,9 +1,10 @@
 #!/bin/sh
-# Every measurement of REPORT.md, in the order it was made (sequential here; the session ran
-# two or three at a time). Then `summarize.py` renders REPORT.md from REPORT.template.md.
+# Every measurement of README.md, in the order it was made, with the `python` of the active
+# environment (smcbench installed with its [plot] extra, and hmmlearn). Several hours on 2 cores.
+# Then `summarize.py` renders README.md from REPORT.template.md.
 set -e
-cd /work/research13
-P=/tmp/venv-r13/bin/python
+cd "$(dirname "$0")"
+P=python
 mkdir -p results/wall results/std
 for s in flat relief relief-noise0.003 relief-noise relief-noise0.02 sweep0-1; do
     $P wall_measure.py $s 0 1 2 > results/wall/$s.log 2>&1

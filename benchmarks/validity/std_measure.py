@@ -2,12 +2,13 @@
 
 Usage: python std_measure.py DATASET SEED [SEED...]  -> results/std/<dataset>_s<seed>.json
 Each shortcut of shortcuts.SHORTCUTS runs on the instance (smcbench.dataset.in_memory, the
-standard spec, so the data are the pinned datasets') and is scored by smcbench.scoring.score with
-the spec's alpha ("heldout"), as evaluate.py does (known-k track).  Also measured here:
+standard spec, so the data are the pinned datasets') and is scored by
+smcbench.evaluation.scoring.score with the spec's alpha ("heldout"), as the evaluator does
+(known-k track).  Also measured here:
 * the query leak: the share of queries whose answer can be read off the test observations
   (``leak_*``: the lookup shortcut's hit rate, and how often its looked-up outcome is right);
 * objects: the proposed class-balanced scores (metrics_proposed.py) of the shortcuts, the
-  baselines (baselines/*.py as is) and @truth / @marginal;
+  baselines (smcbench.baselines as is) and @truth / @marginal;
 * retina: the proposed graded pixel-level visual-field score (metrics_proposed.py).
 """
 from __future__ import annotations
@@ -17,38 +18,38 @@ import sys
 import time
 from pathlib import Path
 
-sys.path[:0] = ["/work/research13", "/work/research13/snapshot"]
+import numpy as np
 
-import numpy as np  # noqa: E402
+import metrics_proposed as mp
+import shortcuts
+from smcbench.dataset import in_memory
+from smcbench.evaluation.instance import Instance
+from smcbench.evaluation.references import reference_outputs
+from smcbench.evaluation.scoring import score
+from smcbench.spec import resolve
 
-import metrics_proposed as mp  # noqa: E402
-import shortcuts  # noqa: E402
-from smcbench.dataset import in_memory  # noqa: E402
-from smcbench.scoring import reference_outputs, score  # noqa: E402
-from smcbench.spec import resolve  # noqa: E402
-
-OUT = Path("/work/research13/results/std")
+OUT = Path(__file__).resolve().parent / "results" / "std"
 
 
 def run(name: str, seed: int) -> dict:
     spec = resolve(name)
     ds = in_memory(spec, seed)
+    inst = Instance(ds)
     world = ds.world
-    train, test, queries = ds.observations("train"), ds.observations("test"), ds.queries()
+    train, test, queries = inst.train, inst.test, inst.queries
     desc, k = train.description, world.n_contingencies
     alpha = spec.evaluation["alpha"]
-    cache: dict = {}
     rows: dict[str, dict] = {}
-    answers = ds.answers()
+    answers = inst.answers
 
     def record(row: str, out: dict, t0: float) -> None:
         clean = {key: np.asarray(v) for key, v in out.items()
                  if key in ("labels_train", "labels_test", "log_proba", "visual_field_map")}
-        m = score(ds, clean, alpha, cache)
+        m = score(inst, clean, alpha)
         r = {key: m.get(key) for key in ("ari", "ami", "visual_field_accuracy", "bits_gained")}
         r["seconds"] = round(time.time() - t0, 1)
         if world.name == "objects":
-            r.update(mp.objects_scores(ds.truth("test").steps["patch"], clean["labels_test"]))
+            r.update(mp.objects_scores(inst.test_truth.steps["patch"], clean["labels_test"]))
         if "log_proba" in clean:
             r["lookup_argmax_right"] = float(np.mean(clean["log_proba"].argmax(axis=1) == answers))
             r["lookup_hit"] = out.get("summary", {}).get("lookup_hit_rate")
@@ -65,16 +66,16 @@ def run(name: str, seed: int) -> dict:
         record(row, fn(train, test, queries, desc, k, seed), t0)
     for ref in ("@truth", "@marginal"):
         t0 = time.time()
-        record(ref, reference_outputs(ref, ds, seed), t0)
+        record(ref, reference_outputs(ref, inst, seed), t0)
     if world.name == "objects":
-        from baselines.markov import MarkovClustering as Markov
-        from baselines.modularity import Modularity
-        from baselines.spectral import Spectral
+        from smcbench.baselines.markov import MarkovClustering as Markov
+        from smcbench.baselines.modularity import Modularity
+        from smcbench.baselines.spectral import Spectral
         for label, cls in (("spectral", Spectral), ("markov", Markov), ("modularity", Modularity)):
             t0 = time.time()
             m = cls(seed=seed, n_contingencies=k).fit(train)
             record(label, {"labels_train": m.predict(train), "labels_test": m.predict(test)}, t0)
-    leak = mp.query_leak(ds)
+    leak = mp.query_leak(inst)
     return {"dataset": name, "seed": seed, "rows": rows, "leak": leak}
 
 

@@ -1,6 +1,6 @@
 """Tables of REPORT.md from results/: per seed and mean ± 95 % t half-width over seeds.
 
-Usage: python summarize.py   (writes results/tables.md, and REPORT.md from REPORT.template.md)
+Usage: python summarize.py   (writes results/tables.md, and README.md from REPORT.template.md)
 """
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-ROOT = Path("/work/research13/results")
+ROOT = Path(__file__).resolve().parent / "results"
 
 
 def ci(values: list[float]) -> str:
@@ -143,13 +143,13 @@ def sections() -> dict[str, str]:
 
 
 def main() -> None:
-    """Write results/tables.md and fill REPORT.template.md's placeholders into REPORT.md."""
+    """Write results/tables.md and fill REPORT.template.md's placeholders into README.md."""
     sec = sections()
     (ROOT / "tables.md").write_text("\n\n".join(sec.values()))
     tpl = (ROOT.parent / "REPORT.template.md").read_text()
     for key, text in sec.items():
         tpl = tpl.replace(key, text)
-    (ROOT.parent / "REPORT.md").write_text(tpl)
+    (ROOT.parent / "README.md").write_text(tpl)
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ import numpy as np
 import scipy.sparse as sp
 from threadpoolctl import threadpool_limits
 
-from smcbench import graph, partition
+from smcbench import graph, partition, states
 
 
 def lag_counts(states: np.ndarray, episode: np.ndarray, n_states: int, lags) -> sp.csr_matrix:
@@ -26,9 +26,9 @@ def lag_counts(states: np.ndarray, episode: np.ndarray, n_states: int, lags) -> 
 def lag_partition(train, test, k: int, seed: int, lags=(20,), n_states: int = 430) -> dict:
     """Spectral partition of the symmetrised lag-L transition matrix of K k-means states."""
     with threadpool_limits(1):
-        model = graph.KMeansStates(n_states, seed=seed).fit(graph.sensorimotor_features(train))
+        model = states.KMeansStates(n_states, seed=seed).fit(states.sensorimotor_features(train))
         s_train = model.states_
-        s_test = model.transform(graph.sensorimotor_features(test))
+        s_test = model.transform(states.sensorimotor_features(test))
         T = graph.row_normalize(lag_counts(s_train, np.asarray(train.episode), n_states, lags))
         part = partition.spectral_partition(graph.symmetrize(T), k, seed)
     return {"labels_train": part[s_train].astype(np.int64), "labels_test": part[s_test].astype(np.int64),

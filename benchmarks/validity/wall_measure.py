@@ -4,7 +4,8 @@ Usage: python wall_measure.py SETTING SEED [SEED...] [--only-shortcuts]   (setti
 Methods: the spectral baseline (baselines/spectral.py as is), the shortcut suite (shortcuts.py),
 the single-reading bound (reliefwall.bayes_single_reading), a lag-20 transition partition of K = 1000
 k-means states and a sticky HMM initialised from it (temporal.py).  Scores: test ARI (smcbench.metrics.ari) and
-bits gained over the marginal (smcbench.scoring.score, alpha "heldout", as evaluate.py calls it).
+bits gained over the marginal (smcbench.evaluation.scoring.score, alpha "heldout", as the
+evaluator calls it).
 """
 from __future__ import annotations
 
@@ -13,9 +14,6 @@ import sys
 import time
 from pathlib import Path
 
-sys.path[:0] = ["/work/research13", "/work/research13/snapshot"]
-
-
 import reliefwall  # noqa: E402
 import shortcuts  # noqa: E402
 import temporal  # noqa: E402
@@ -23,7 +21,8 @@ import temporal  # noqa: E402
 reliefwall.install()
 from smcbench import metrics  # noqa: E402
 from smcbench.dataset import in_memory  # noqa: E402
-from smcbench.scoring import score  # noqa: E402
+from smcbench.evaluation.instance import Instance  # noqa: E402
+from smcbench.evaluation.scoring import score  # noqa: E402
 from smcbench.spec import resolve  # noqa: E402
 
 FLAT = {"relief_sd": 0.0, "d_min": 1.0, "d_max": 3.0, "s_max": 3.8}
@@ -41,7 +40,7 @@ for r in ("0.01", "0.1", "0.3", "0.6", "1"):
     SETTINGS[f"flat-sweep-{r}"] = (f"wall-sweep-{r}", FLAT)
     SETTINGS[f"sweep0-{r}"] = (f"wall-sweep-{r}", {})          # the relief, noise-free
 
-OUT = Path("/work/research13/results/wall")
+OUT = Path(__file__).resolve().parent / "results" / "wall"
 
 SHORTCUT_ROWS = ["@shortcut-static-kmeans", "@shortcut-static-gmm", "@shortcut-static-feature",
                  "@shortcut-static-radius", "@shortcut-static-knn-spectral", "@shortcut-sensor",
@@ -51,17 +50,17 @@ SHORTCUT_ROWS = ["@shortcut-static-kmeans", "@shortcut-static-gmm", "@shortcut-s
 def run(setting: str, seed: int, only_shortcuts: bool = False) -> dict:
     name, over = SETTINGS[setting]
     ds = in_memory(resolve(name, over), seed)
+    inst = Instance(ds)
     world = ds.world
-    train, test, queries = ds.observations("train"), ds.observations("test"), ds.queries()
-    truth = ds.truth("test").steps["wall"]
+    train, test, queries = inst.train, inst.test, inst.queries
+    truth = inst.test_truth.steps["wall"]
     k = world.n_contingencies
     desc = train.description
-    cache: dict = {}
     rows: dict[str, dict] = {}
 
     def record(method: str, out: dict, t0: float) -> None:
         clean = {key: out[key] for key in ("labels_train", "labels_test", "log_proba") if key in out}
-        m = score(ds, clean, "heldout", cache)
+        m = score(inst, clean, "heldout")
         rows[method] = {"ari": metrics.ari(truth, out["labels_test"]), "bits": m["bits_gained"],
                         "seconds": round(time.time() - t0, 1)}
         print(setting, seed, method, rows[method], flush=True)
@@ -74,11 +73,11 @@ def run(setting: str, seed: int, only_shortcuts: bool = False) -> dict:
     if only_shortcuts:
         return result
     t0 = time.time()
-    from baselines.spectral import Spectral
+    from smcbench.baselines.spectral import Spectral
     model = Spectral(seed=seed, n_contingencies=k).fit(train)
     record("spectral", {"labels_train": model.predict(train), "labels_test": model.predict(test)}, t0)
     t0 = time.time()
-    setup = ds.truth("train").setup
+    setup = inst.train_truth.setup
     b_test = reliefwall.bayes_single_reading(world, setup, test.motor, test.sensor)
     b_train = reliefwall.bayes_single_reading(world, setup, train.motor, train.sensor)
     record("@bound-single-reading", {"labels_train": b_train, "labels_test": b_test}, t0)
