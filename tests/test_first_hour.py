@@ -105,3 +105,11 @@ def test_one_episode_is_singular(tmp_path, capsys):
     code, _, err = run_main(capsys, "generate", "wall", "--out", str(tmp_path / "w"), "--summary",
                             "--quiet", *sets)
     assert code == 0 and "in 1 episode," in err and "1 episodes" not in err, err
+
+
+def test_a_failing_method_is_reported_once(methods_file, capsys):
+    sets = sum((["--set", f"{k}={v}"] for k, v in SMALL["wall"].items()), [])
+    code, _, err = run_main(capsys, "evaluate", "--method", f"{methods_file}:Crash", "--dataset",
+                            "wall", "--known-k", *sets)
+    assert code == 1 and err.count("InvalidParameterError") == 1, err
+    assert "failed at fit (see the error below)" in err

@@ -118,3 +118,7 @@ def test_ctrl_c_stops_the_run_in_progress_at_once_and_keeps_finished_records(tmp
     assert not left, "a method process outlived the interrupt"
     assert {p: p.read_bytes() for p in results.rglob("*.json")} == kept
     assert not list(results.rglob(".*.tmp"))
+    # run again: the finished record is kept, not rewritten (evaluate resumes)
+    again = subprocess.run(base + ["--method", "@truth"], capture_output=True, text=True)
+    assert again.returncode == 0 and "keeping 1 finished record" in again.stderr, again.stderr
+    assert {p: p.read_bytes() for p in results.rglob("*.json")} == kept
