@@ -9,12 +9,13 @@ matplotlib is imported only when a figure is drawn: the rest of smcbench works w
 """
 from __future__ import annotations
 
-import os
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator, Literal
 
 import numpy as np
+
+from ..files import atomic_file
 
 DPI = 150
 MISSING = "smcbench plot needs matplotlib: pip install 'smcbench[plot]'"
@@ -57,13 +58,8 @@ def save(fig: Any, path: str | Path) -> Path:
     """Write ``fig`` as PNG atomically (temporary name in the same folder, then rename)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        fig.savefig(tmp, format="png", dpi=DPI, metadata={"Software": None})
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with atomic_file(path) as f:
+        fig.savefig(f, format="png", dpi=DPI, metadata={"Software": None})
     return path
 
 
