@@ -25,3 +25,15 @@ def test_the_two_commands_use_separate_fresh_environments():
     env_tests = re.search(r"python3 -m venv (\S+)", tests).group(1)
     assert env_main != env_tests
     assert f"rm -rf {env_tests}" in tests      # the test environment is made anew each time
+
+
+def test_the_citation_file_names_the_benchmark_and_the_paper():
+    yaml = __import__("pytest").importorskip("yaml")
+    cff = yaml.safe_load((ROOT / "CITATION.cff").read_text())
+    assert cff["cff-version"] == "1.2.0" and cff["title"].startswith("smcbench")
+    assert {"message", "authors", "type", "version"} <= set(cff)
+    (paper,) = cff["references"]
+    assert paper["title"].startswith("Grounding Perception")
+    assert [a["family-names"] for a in paper["authors"]][0] == "Laflaquière"
+    import tomllib
+    assert cff["version"] == tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
