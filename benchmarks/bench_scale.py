@@ -7,7 +7,7 @@ Run on demand (it is not a test):
     python benchmarks/bench_scale.py --steps 1e5 1e6 --states 500 5000 --no-compare
     python benchmarks/bench_scale.py --out table.md
 
-Issue 7's target: discretise + count + normalise 1e7 steps into 50,000 states within 120 s
+The target: discretise + count + normalise 1e7 steps into 50,000 states within 120 s
 and 4 GiB on 2 cores.  Each (steps, states) cell runs in a fresh subprocess on wall-like
 features (the wall world's physics: a babbling angle in [-pi/4, pi/4], 15 walls in [1, 3]
 jumping with probability 1e-3, reading ``min(d / cos theta, 3.8)``; episodes of 20,000

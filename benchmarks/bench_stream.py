@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Scale benchmark of dataset generation and loading (issue 7): time and memory against steps.
+"""Scale benchmark of dataset generation and loading: time and memory against steps.
 
 Run on demand (it is not a test):
 
