@@ -67,3 +67,38 @@ def test_a_registered_world_runs_end_to_end(dial_installed, tmp_path):
     text = board.read_text()
     assert "## dial" in text and "spectral" in text and "@truth" in text
     assert np.isfinite(got["spectral"]["nll_nats"])
+
+
+def _plugin(site: Path, dist: str, entries: str, module: str | None = None, code: str = "") -> None:
+    info = site / f"{dist}-0.1.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(f"[smcbench.worlds]\n{entries}\n")
+    if module:
+        (site / f"{module}.py").write_text(code)
+
+
+def test_a_broken_or_misnamed_world_plugin_fails_only_where_it_is_used(tmp_path, monkeypatch):
+    from smcbench.spec import SpecError, resolve
+    from smcbench.worlds import WORLDS, WorldError
+    site = tmp_path / "site"
+    _plugin(site, "broken_world", "broken = broken_world_mod:Nothing", "broken_world_mod",
+            "raise ImportError('this plugin is broken')\n")
+    _plugin(site, "misnamed_world", "other = smcbench.worlds.wall:Wall")
+    _plugin(site, "shadow_world", "wall = smcbench.worlds.objects:Objects")
+    monkeypatch.syspath_prepend(str(site))
+    WORLDS.refresh()
+    try:
+        assert resolve("wall").world == "wall" and WORLDS["wall"].__name__ == "Wall"   # not replaced
+        assert {"broken", "other"} <= set(WORLDS)       # listed without being imported
+        with pytest.raises(WorldError, match="'broken'.*cannot load it.*this plugin is broken"):
+            WORLDS["broken"]
+        with pytest.raises(WorldError, match="must use the world's name"):
+            WORLDS["other"]
+        spec = tmp_path / "uses_broken.json"
+        spec.write_text('{"name": "b", "version": "1", "world": "nope", "params": {}}')
+        with pytest.raises(SpecError, match="unknown world 'nope'"):
+            resolve(spec)
+    finally:
+        WORLDS.refresh()
+        sys.modules.pop("broken_world_mod", None)
