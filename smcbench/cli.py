@@ -76,6 +76,15 @@ def cmd_datasets(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_cards(args: argparse.Namespace) -> int:
+    from .leaderboard import load_records
+    from .site import write_cards
+    records = [rec for _, rec in load_records(Path(args.results))]
+    for path in write_cards(records, Path(args.out)):
+        print(path)
+    return 0
+
+
 def cmd_generate(args: argparse.Namespace) -> int:
     from .generate import generate
     from .spec import parse_overrides, resolve, standard_names
@@ -191,13 +200,17 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         root = Path(args.results or ".smcbench-quick/results")
         out = Path(args.out or ".smcbench-quick/leaderboard.md")
         root.mkdir(parents=True, exist_ok=True)
-        readme = None
+        readme = cards = None
     else:
         root, out = Path(args.results or "results"), Path(args.out or "leaderboard.md")
-        readme = Path("README.md") if Path("README.md").exists() and args.results is None else None
+        in_clone = args.results is None
+        readme = Path("README.md") if Path("README.md").exists() and in_clone else None
+        # in the repository: the dataset cards beside the spec files, from the same records
+        cards = Path("datasets") if in_clone and Path("datasets", "wall.json").is_file() else None
     run_on = _executor_options(args, default_jobs=2)
     with _executor_errors():
-        counts = reproduce(root, out, quick=args.quick, force=args.force, readme=readme, **run_on)
+        counts = reproduce(root, out, quick=args.quick, force=args.force, readme=readme,
+                           cards=cards, **run_on)
     print(f"{out}: {counts['kept']} records kept, {counts['run']} run, {counts['failed']} failed")
     return 0 if counts["failed"] == 0 else 1
 
@@ -257,6 +270,17 @@ def _add_data_commands(sub: Any) -> None:
                        description="List the standard datasets: world, version, train and test "
                        "sizes, the number of contingencies of the known-k track, description.")
     s.set_defaults(func=cmd_datasets)
+
+    s = sub.add_parser("cards", help="write a markdown card per standard dataset",
+                       description="Write NAME.md for every standard dataset: what it is, its "
+                       "parameters, sizes, hidden truth and how it is scored, the content hash "
+                       "of each seed, and each method's headline score per seed from the records "
+                       "(refused records are refused here too, as by the leaderboard).")
+    s.add_argument("--results", default="results", metavar="DIR",
+                   help="result records to read (default: results)")
+    s.add_argument("--out", default="datasets", metavar="DIR",
+                   help="folder to write the cards into (default: datasets, beside the specs)")
+    s.set_defaults(func=cmd_cards)
 
     s = sub.add_parser("generate", help="generate a dataset instance (MCAP logs + manifest)")
     s.add_argument("name", help="standard dataset name, a spec file (.json), or 'all'")

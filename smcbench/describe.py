@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 
-def _known_k(spec: Any, world: Any) -> str:
+def known_k(spec: Any, world: Any) -> str:
     """Known-k of a dataset, or the range it is drawn from when it changes with the seed."""
     if spec.per_seed:
         keys = sorted(spec.per_seed)
@@ -33,7 +33,7 @@ def datasets_table() -> str:
         world = spec.make_world()
         unit = type(world).size_unit
         rows.append((name, spec.world, spec.version, f"{world.split_size('train')} {unit}",
-                     f"{world.split_size('test')} {unit}", _known_k(spec, world),
+                     f"{world.split_size('test')} {unit}", known_k(spec, world),
                      spec.description))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(r[:-1], widths)) + "  " + r[-1]

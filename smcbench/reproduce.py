@@ -62,7 +62,8 @@ def _quick_specs() -> list[DatasetSpec]:
 def reproduce(results: Path = Path("results"), leaderboard: Path = Path("leaderboard.md"),
               quick: bool = False, jobs: int = 2, force: bool = False,
               methods: tuple[str, ...] = BASELINES, seeds: tuple[int, ...] | None = None,
-              readme: Path | None = None, executor: str | Executor = "process",
+              readme: Path | None = None, cards: Path | None = None,
+              executor: str | Executor = "process",
               scheduler: str | None = None) -> dict[str, int]:
     """Generate, evaluate what is missing, render; return counts of kept/run/failed records.
 
@@ -77,7 +78,8 @@ def reproduce(results: Path = Path("results"), leaderboard: Path = Path("leaderb
     try:
         for warning in getattr(pool, "warnings", []):
             logger.warning(f"[reproduce] warning: {warning}")
-        return _reproduce_on(pool, results, leaderboard, quick, force, methods, seeds, readme)
+        return _reproduce_on(pool, results, leaderboard, quick, force, methods, seeds, readme,
+                             cards)
     except KeyboardInterrupt:
         ex.stop(pool)             # the runs in progress end now, their methods' trees killed
         raise
@@ -88,7 +90,7 @@ def reproduce(results: Path = Path("results"), leaderboard: Path = Path("leaderb
 
 def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool, force: bool,
                   methods: tuple[str, ...], seeds: tuple[int, ...] | None,
-                  readme: Path | None) -> dict[str, int]:
+                  readme: Path | None, cards: Path | None = None) -> dict[str, int]:
     specs = _quick_specs() if quick else [resolve(n) for n in standard_names()]
     seeds = seeds if seeds is not None else ((0,) if quick else SEEDS)
     all_methods = [MethodSpec(m) for m in (*REFERENCES, *methods)]
@@ -171,5 +173,10 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
         logger.error(f"[reproduce] {skipped} runs not attempted: {unprepared} instance(s) could "
                      f"not be prepared")
     write_leaderboard(results, leaderboard, readme=readme, variants=quick)
+    if cards is not None:                 # the dataset cards show the same records
+        from .records import load
+        from .site import write_cards
+        write_cards(load(results), cards)
+        logger.info(f"[reproduce] wrote the dataset cards in {cards}")
     logger.info(f"[reproduce] wrote {leaderboard}")
     return {"kept": kept, "run": len(tasks), "failed": failed}
