@@ -10,8 +10,8 @@ from smcbench.cli import build_parser
 
 from conftest import run_main
 
-COMMANDS = ["datasets", "generate", "verify", "info", "export", "leaderboard", "reproduce",
-            "keygen", "plot", "evaluate"]
+COMMANDS = ["datasets", "cards", "generate", "verify", "info", "export", "leaderboard",
+            "reproduce", "keygen", "plot", "evaluate"]
 
 
 def _commands() -> dict:
