@@ -50,11 +50,13 @@ class Task:
 def _quick_specs() -> list[DatasetSpec]:
     out = []
     for name in ("wall", "objects", "retina", "retina-noise", "wall-sweep-0.1", "wall-sweep-1"):
-        # the standard datasets shrunk for --quick (CI): same worlds, each world's tiny sizes
-        over = dict(WORLDS[resolve(name).world].quick_overrides)
-        if name.startswith("wall-sweep-"):
-            over["p_env"] = resolve(name).params["p_env"]
-        out.append(resolve(name, over))
+        # the standard datasets shrunk for --quick (CI): each world's tiny sizes, except where
+        # the dataset sets a parameter of its own (a sweep point's p_env stays the sweep's)
+        spec = resolve(name)
+        world = WORLDS[spec.world]
+        defaults = world().params()
+        own = {k for k, v in spec.params.items() if v != defaults.get(k)}
+        out.append(resolve(name, {k: v for k, v in world.quick_overrides.items() if k not in own}))
     return out
 
 
