@@ -15,14 +15,15 @@ from typing import Iterable
 
 from .describe import known_k
 from .files import atomic_write
-from .leaderboard import HEADLINE, md_cell
+from .evaluation.references import REFERENCES
+from .leaderboard import BASELINE_ORDER, HEADLINE, md_cell
 from .records import Record
 from .spec import resolve, standard_names
 from .statistics import t_interval
 from .worlds import WORLDS
 
-#: the order of a card's method rows: the baselines, then the references
-_ORDER = ("spectral", "markov", "modularity", "@truth", "@oracle", "@chance", "@marginal")
+#: the order of a card's method rows: the baselines, then the references (as the leaderboard)
+_ORDER = (*BASELINE_ORDER, *REFERENCES)
 
 
 def _cell(v: float | None, digits: int = 3) -> str:
