@@ -27,6 +27,10 @@ EVALUATION_DEFAULTS = {"alpha": "heldout", "time_limit_s": 1800, "memory_limit_m
                        "threads": 1, "seeds": [0, 1, 2, 3, 4]}
 
 
+#: the roles a dataset can have (see :attr:`DatasetSpec.role`)
+ROLES = ("standard", "challenge", "paper")
+
+
 class SpecError(ValueError):
     """An unknown dataset, a malformed spec file, or a bad override; names what is wrong."""
 
@@ -45,6 +49,10 @@ class DatasetSpec:
     content_sha256: dict[str, str] = field(default_factory=dict)
     #: parameters that vary with the instance's seed: name -> choices (see :meth:`params_for`)
     per_seed: dict[str, list[Any]] = field(default_factory=dict)
+    #: what the dataset is for (:data:`ROLES`): a standard dataset must be certified against the
+    #: shortcut suite; a challenge is meant to defeat some methods; a paper dataset keeps the
+    #: paper's exact settings (uncertified, for reproducing its figures)
+    role: str = "standard"
 
     def params_for(self, seed: int | None) -> dict[str, Any]:
         """The parameters of instance ``seed``: ``params`` with each per-seed one drawn.
@@ -70,7 +78,8 @@ class DatasetSpec:
         """The spec as recorded in logs and manifests (expected hashes excluded)."""
         out = {"name": self.name, "version": self.version, "world": self.world,
                "params": self.params, "evaluation": self.evaluation,
-               "overrides": self.overrides, "description": self.description}
+               "overrides": self.overrides, "description": self.description,
+               "role": self.role}
         if self.per_seed:
             out["per_seed"] = self.per_seed
         return out
@@ -101,6 +110,8 @@ class DatasetSpec:
                 raise SpecError(f"field 'spec.{key}' must be an object")
         if not isinstance(raw.get("description", ""), str):
             raise SpecError("field 'spec.description' must be a string")
+        if raw.get("role", "standard") not in ROLES:
+            raise SpecError(f"field 'spec.role' must be one of {', '.join(ROLES)}")
         if raw["world"] not in WORLDS:
             raise SpecError(f"unknown world {raw['world']!r:.40} (known: {', '.join(sorted(WORLDS))})")
         return cls(**copy.deepcopy(dict(raw)), content_sha256=dict(content_sha256 or {}))
@@ -154,6 +165,9 @@ def read_spec_file(path: Path) -> dict[str, Any]:
         raise SpecError(f"{path}: unknown world {raw['world']!r} (known: {', '.join(sorted(WORLDS))})")
     if not isinstance(raw["params"], dict):
         raise SpecError(f"{path}: field 'params' must be an object")
+    if raw.get("role", "standard") not in ROLES:
+        raise SpecError(f"{path}: field 'role' must be one of {', '.join(ROLES)}, "
+                        f"got {raw.get('role')!r:.40}")
     return raw
 
 
@@ -220,7 +234,7 @@ def resolve(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None
                        evaluation=evaluation,
                        overrides={k: normalised[k] for k in normalised},
                        content_sha256=dict(raw.get("content_sha256", {})) if not overrides else {},
-                       per_seed=per_seed)
+                       per_seed=per_seed, role=str(raw.get("role", "standard")))
 
 
 def _coerce_eval(key: str, value: Any) -> Any:
