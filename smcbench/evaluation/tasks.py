@@ -15,7 +15,6 @@ import json
 import secrets
 import socket
 import threading
-from dataclasses import fields
 from typing import Any, Sequence
 
 from ..dataset import in_memory, open_folder
