@@ -56,7 +56,7 @@ def test_wall_queries_are_answered_by_the_simulator():
     setup = w.setup(rng)
     train, test = w.rollout(setup, "train", rng), w.rollout(setup, "test", rng)
     q = w.queries(setup, train, test, rng)
-    reading = w.sense(q.inputs["target"][:, 0], test.truth["wall"][q.inputs["step"]])
+    reading = w.sense(setup, q.inputs["target"][:, 0], test.truth["wall"][q.inputs["step"]])
     np.testing.assert_array_equal(q.answers["outcome"], w.outcome_bin(reading))
     assert q.answers["outcome"].max() == w.n_outcome_bins - 1   # saturation bin is used
 

@@ -1,25 +1,40 @@
 """World 1, "discovering the environment": a rotating distance sensor in front of a moving wall.
 
 One motor sets the sensor's angle theta in [-theta_max, theta_max]; the sensor reads the distance
-to a flat wall along its ray, ``min(d / cos(theta), s_max)``.  The wall stands at one of
-``n_walls`` distances and jumps, rarely, to another.  Each wall position is an environmental
-state, and so a contingency: a one-dimensional manifold in the (sensor, motor) space.
+to the wall along its ray.  The wall stands at one of ``n_walls`` base distances ``d_w`` and
+jumps, rarely, to another.  Each wall position is an environmental state, and so a contingency:
+a one-dimensional manifold in the (sensor, motor) space.
+
+With ``relief_sd = 0`` (the paper's setting) the wall is flat and the reading is
+``min(d_w / cos(theta), s_max)``: every wall's curve is one scaled copy of the others, so a
+single reading already tells the wall (``s cos(theta) = d_w``).  With ``relief_sd > 0`` each wall
+position carries its own random smooth relief ``h_w`` (a Gaussian-process draw, random Fourier
+features of length scale ``relief_scale``), the reading is
+``clip((d_w + relief_sd h_w(theta)) / cos(theta) + noise, s_lo, s_max)`` and the walls' curves
+cross and interleave: only following the readings along the motor tells them apart.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar, Iterator, Mapping
+from typing import TYPE_CHECKING, Any, ClassVar, Iterator, Mapping
 
 import numpy as np
+from scipy.special import log_ndtr
 
 from ..predictor import implied_log_proba
 from .base import QuerySet, Rollout, World, majority_outputs
 from .policies import Babbling
 
+if TYPE_CHECKING:
+    from ..observations import Observations
+
+#: names of the relief's random Fourier features in the setup (and in ``/truth/setup``)
+RELIEF_KEYS = ("relief_freq", "relief_phase", "relief_weight")
+
 
 @dataclass(frozen=True)
 class Wall(World):
-    """Parameters of the wall world (defaults reproduce the paper's figure; see PITFALLS)."""
+    """Parameters of the wall world (defaults reproduce the paper's flat wall exactly)."""
 
     name: ClassVar[str] = "wall"
     truth_label: ClassVar[str] = "wall"
@@ -47,6 +62,16 @@ class Wall(World):
     episode_steps: int = 20_000
     n_queries: int = 20_000
     n_outcome_bins: int = 20
+    #: standard deviation of each wall's relief (0: the paper's flat wall)
+    relief_sd: float = 0.0
+    #: length scale of the relief along the motor angle (rad)
+    relief_scale: float = 0.15
+    #: random Fourier features per wall's relief
+    relief_features: int = 64
+    #: standard deviation of the sensor's Gaussian noise
+    noise_sd: float = 0.0
+    #: lowest reading (the sensor's near limit)
+    s_lo: float = 0.05
 
     def validate(self) -> None:
         checks = [
@@ -64,28 +89,92 @@ class Wall(World):
              and self.test_steps % self.episode_steps == 0),
             ("n_queries", self.n_queries >= 1),
             ("n_outcome_bins", self.n_outcome_bins >= 2),
+            ("relief_sd", self.relief_sd >= 0),
+            ("relief_scale", self.relief_scale > 0),
+            ("relief_features", self.relief_features >= 1),
+            ("noise_sd", self.noise_sd >= 0),
+            ("s_lo", 0 < self.s_lo < self.s_max),
         ]
         for key, ok in checks:
             if not ok:
                 raise ValueError(f"parameter {key!r} of world 'wall' is out of range "
                                  f"({key}={getattr(self, key)!r}; steps must be whole episodes)")
 
+    # -- setup: the reliefs ------------------------------------------------------------------
+    def setup(self, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        """Each wall's relief as random Fourier features (frequency, phase, weight), each
+        ``(n_walls, relief_features)``; nothing for a flat wall (``relief_sd = 0``).
+
+        ``h_w(theta) = sum_j weight_wj cos(freq_wj theta + phase_wj)`` approximates a draw of a
+        unit-variance Gaussian process with squared-exponential kernel of length scale
+        ``relief_scale`` (frequencies ``N(0, 1 / relief_scale^2)``, weights ``N(0, 2 / J)``).
+        """
+        if self.relief_sd <= 0:
+            return {}
+        shape = (self.n_walls, self.relief_features)
+        return {"relief_freq": rng.normal(0.0, 1.0 / self.relief_scale, shape),
+                "relief_phase": rng.uniform(0.0, 2 * np.pi, shape),
+                "relief_weight": rng.normal(0.0, 1.0, shape) * np.sqrt(2.0 / self.relief_features)}
+
+    def setup_truth(self, setup: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The reliefs, logged as ``/truth/setup`` (one row per wall position)."""
+        return {k: np.asarray(setup[k], np.float64) for k in RELIEF_KEYS if k in setup}
+
     # -- physics -----------------------------------------------------------------------------
     @property
     def distances(self) -> np.ndarray:
+        """The walls' base distances ``d_w``, nearest first."""
         return np.linspace(self.d_min, self.d_max, self.n_walls)
 
-    def sense(self, theta: np.ndarray, wall: np.ndarray) -> np.ndarray:
-        """Distance read along the ray: ``min(d / cos(theta), s_max)``."""
-        return np.minimum(self.distances[wall] / np.cos(theta), self.s_max)
+    def profile(self, setup: Mapping[str, np.ndarray], theta: np.ndarray,
+                wall: np.ndarray) -> np.ndarray:
+        """Noise-free, unclipped distance along the ray: ``(d_w + relief_sd h_w(theta)) / cos``.
+
+        Vectorised per wall position (one pass over the steps of each wall, never per step).
+        """
+        theta = np.asarray(theta, np.float64)
+        wall = np.asarray(wall, np.int64)
+        base = self.distances[wall]
+        if self.relief_sd > 0:
+            missing = [k for k in RELIEF_KEYS if k not in setup]
+            if missing:
+                raise ValueError(f"the setup of a relief wall lacks {', '.join(missing)}")
+            freq, phase, weight = (np.asarray(setup[k], np.float64) for k in RELIEF_KEYS)
+            base = base.copy()
+            for w in np.unique(wall):
+                sel = wall == w
+                arg = theta[sel, None] * freq[w] + phase[w]
+                base[sel] += self.relief_sd * (np.cos(arg) * weight[w]).sum(axis=1)
+        return base / np.cos(theta)
+
+    def sense(self, setup: Mapping[str, np.ndarray], theta: np.ndarray, wall: np.ndarray,
+              rng: np.random.Generator | None = None) -> np.ndarray:
+        """The reading: the profile, plus ``N(0, noise_sd^2)`` drawn from ``rng`` when
+        ``noise_sd > 0`` (none without ``rng``), clipped to ``[s_lo, s_max]``."""
+        reading = self.profile(setup, theta, wall)
+        if self.noise_sd > 0 and rng is not None:
+            reading = reading + rng.normal(0.0, self.noise_sd, reading.shape)
+        return np.clip(reading, self.s_lo, self.s_max)
 
     def outcome_edges(self) -> np.ndarray:
-        """Edges of the fixed sensor bins of the prediction task; the last bin is saturation."""
-        return np.linspace(self.d_min, self.s_max, self.n_outcome_bins)
+        """Edges of the fixed sensor bins of the prediction task.
+
+        Flat wall: from the nearest wall to ``s_max``, the last bin is saturation.  Relief:
+        from three relief standard deviations in front of the nearest wall (at least ``s_lo``)
+        to ``s_max``; readings outside are clipped into the end bins.
+        """
+        if self.relief_sd <= 0:
+            return np.linspace(self.d_min, self.s_max, self.n_outcome_bins)
+        return np.linspace(max(self.s_lo, self.d_min - 3 * self.relief_sd), self.s_max,
+                           self.n_outcome_bins)
 
     def outcome_bin(self, reading: np.ndarray) -> np.ndarray:
+        """Outcome index of each reading among :meth:`outcome_edges`."""
         edges = self.outcome_edges()
-        inner = np.clip(np.searchsorted(edges, reading, side="right") - 1, 0, len(edges) - 2)
+        index = np.searchsorted(edges, reading, side="right") - 1
+        if self.relief_sd > 0:
+            return np.clip(index, 0, self.n_outcome_bins - 1).astype(np.int64)
+        inner = np.clip(index, 0, len(edges) - 2)
         return np.where(reading >= self.s_max, self.n_outcome_bins - 1, inner).astype(np.int64)
 
     # -- generation ----------------------------------------------------------------------------
@@ -107,10 +196,12 @@ class Wall(World):
         starts = list(range(0, n_ep, per))
         streams = [rng] + rng.spawn(len(starts) - 1)
         for first, block_rng in zip(starts, streams):
-            yield self._episodes(first, min(per, n_ep - first), block_rng)
+            yield self._episodes(setup, first, min(per, n_ep - first), block_rng)
 
-    def _episodes(self, first: int, n_ep: int, rng: np.random.Generator) -> Rollout:
-        """Episodes ``first .. first + n_ep - 1``, vectorised over episodes and steps."""
+    def _episodes(self, setup: Mapping[str, np.ndarray], first: int, n_ep: int,
+                  rng: np.random.Generator) -> Rollout:
+        """Episodes ``first .. first + n_ep - 1``, vectorised over episodes and steps (the
+        sensor noise is drawn last, so a noise-free wall draws exactly the same numbers)."""
         n = self.episode_steps
         policy = Babbling(p_move=self.p_motor, step_sd=self.step_sd)
         theta = policy.trajectory(n_ep, n, -self.theta_max, self.theta_max, rng)
@@ -129,17 +220,18 @@ class Wall(World):
             "episode": np.repeat(np.arange(first, first + n_ep, dtype=np.int64), n),
             "motor": theta[:, None],
             "command": command[:, None],
-            "sensor": self.sense(theta, wall)[:, None],
+            "sensor": self.sense(setup, theta, wall, rng)[:, None],
         }
         return Rollout(obs=obs, truth={"wall": wall.astype(np.int64)})
 
     def queries(self, setup: Mapping[str, np.ndarray], train: Rollout, test: Rollout,
                 rng: np.random.Generator) -> QuerySet:
-        """"What will I sense if I turn to theta*?", from random test steps, theta* uniform."""
+        """"What will I sense if I turn to theta*?", from random test steps, theta* uniform
+        (the answer is the simulator's reading there, noise included)."""
         walls = test.truth["wall"]
         step = np.sort(rng.integers(0, len(walls), self.n_queries))
         target = rng.uniform(-self.theta_max, self.theta_max, self.n_queries)
-        reading = self.sense(target, walls[step])
+        reading = self.sense(setup, target, walls[step], rng)
         inputs = {"step": step.astype(np.int64), "target": target[:, None],
                   "outcome_edges": self.outcome_edges()}
         return QuerySet(inputs=inputs, answers={"outcome": self.outcome_bin(reading)})
@@ -177,6 +269,41 @@ class Wall(World):
             self.outcome_bin(train.sensor.reshape(-1)),
             np.asarray(outputs["labels_test"])[queries.step], self.motor_context(queries.target),
             answers, queries.n_outcomes, alpha, info)
+
+    #: steps whose likelihoods under every wall are computed at once
+    BOUND_CHUNK: ClassVar[int] = 1 << 15
+
+    def single_reading_bound(self, setup_truth: Mapping[str, np.ndarray], obs: "Observations",
+                             truth: Mapping[str, np.ndarray]) -> np.ndarray:
+        """The Bayes-optimal wall of each step of one split from its own (sensor, motor) reading.
+
+        The posterior of wall w is its prior (its share of the split's steps in ``truth``) times
+        the reading's likelihood under the simulator's law: Gaussian around the wall's
+        noise-free profile with ``noise_sd`` (a clipped reading: the mass beyond the clip).
+        A noise-free wall uses a standard deviation of float rounding, so the nearest curve
+        wins and exact ties (curves crossing, saturation) go to the more frequent wall.  No
+        method that labels each step from its reading alone beats it in expectation: the
+        ``@bound-single-reading`` reference row.
+        """
+        theta = np.asarray(obs.motor, np.float64).reshape(len(obs), -1)[:, 0]
+        reading = np.asarray(obs.sensor, np.float64).reshape(len(obs), -1)[:, 0]
+        labels = np.asarray(truth[self.truth_label], np.int64).reshape(-1)
+        if len(labels) != len(theta):
+            raise ValueError(f"truth has {len(labels)} steps, the observations {len(theta)}")
+        with np.errstate(divide="ignore"):
+            log_prior = np.log(np.bincount(labels, minlength=self.n_walls) / max(len(labels), 1))
+        sd = self.noise_sd if self.noise_sd > 0 else 64 * np.finfo(np.float64).eps * self.s_max
+        walls = np.arange(self.n_walls)
+        out = np.empty(len(theta), np.int64)
+        for a in range(0, len(theta), self.BOUND_CHUNK):
+            th, x = theta[a:a + self.BOUND_CHUNK], reading[a:a + self.BOUND_CHUNK, None]
+            mean = np.stack([self.profile(setup_truth, th, np.full(len(th), w)) for w in walls],
+                            axis=1)
+            ll = np.where(x >= self.s_max, log_ndtr((mean - self.s_max) / sd),
+                          np.where(x <= self.s_lo, log_ndtr((self.s_lo - mean) / sd),
+                                   -0.5 * ((x - mean) / sd) ** 2))
+            out[a:a + len(th)] = (ll + log_prior).argmax(axis=1)
+        return out
 
     def oracle_outputs(self, train, test, train_truth: Mapping[str, np.ndarray],
                        seed: int) -> dict[str, np.ndarray]:
