@@ -38,11 +38,14 @@ def test_partition_rule_recovers_a_planted_partition(name):
 @pytest.mark.parametrize("name", sorted(BASELINES))
 def test_baselines_on_small_world_instances(name):
     spec = BASELINES[name]
-    wall = evaluate(spec, "wall", seeds=[0], tracks=["known-k"], overrides=WALL,
-                    limits=LIMITS, command="test")[0]
-    assert wall["status"] == "ok", wall["error"]
-    assert wall["metrics"]["ari"] > 0.8, wall["metrics"]
-    assert wall["summary"]["n_states"] == 430
+    # the paper's flat wall: recovered; the relief wall (v2): runs unchanged
+    for dataset in ("wall-paper", "wall"):
+        wall = evaluate(spec, dataset, seeds=[0], tracks=["known-k"], overrides=WALL,
+                        limits=LIMITS, command="test")[0]
+        assert wall["status"] == "ok", wall["error"]
+        assert wall["summary"]["n_states"] == 430
+        if dataset == "wall-paper":
+            assert wall["metrics"]["ari"] > 0.8, wall["metrics"]
     objects = evaluate(spec, "objects", seeds=[0], tracks=["known-k", "unknown-k"], overrides=OBJECTS,
                        limits=LIMITS, command="test")
     for rec in objects:

@@ -105,9 +105,12 @@ def test_heldout_alpha_removes_the_fixed_alpha_artefact_on_little_data():
     """With 10k steps some walls are never seen in training: a fixed alpha of 0.5 made random
     labels gain more than a bit over the marginal (thin counts = flatter predictions); alpha
     chosen per model on held-out train blocks leaves random labels near zero and the truth far
-    above them."""
+    above them.  Measured on the paper's flat wall with wall-lowdata's sizes (wall-lowdata v1)."""
     from smcbench.evaluation.references import reference_outputs
-    spec = resolve("wall-lowdata", {"test_steps": 20_000, "n_queries": 4000})
+    lowdata = resolve("wall-lowdata").params
+    spec = resolve("wall-paper", {"train_steps": lowdata["train_steps"],
+                                  "episode_steps": lowdata["episode_steps"],
+                                  "test_steps": 20_000, "n_queries": 4000})
     ds = in_memory(spec, 0)
     fixed, tuned = {}, {}
     for ref in ("@truth", "@chance"):
