@@ -277,13 +277,15 @@ class Wall(World):
                              truth: Mapping[str, np.ndarray]) -> np.ndarray:
         """The Bayes-optimal wall of each step of one split from its own (sensor, motor) reading.
 
-        The posterior of wall w is its prior (its share of the split's steps in ``truth``) times
-        the reading's likelihood under the simulator's law: Gaussian around the wall's
-        noise-free profile with ``noise_sd`` (a clipped reading: the mass beyond the clip).
-        A noise-free wall uses a standard deviation of float rounding, so the nearest curve
-        wins and exact ties (curves crossing, saturation) go to the more frequent wall.  No
-        method that labels each step from its reading alone beats it in expectation: the
-        ``@bound-single-reading`` reference row.
+        The posterior of wall w is its prior times the reading's likelihood under the
+        simulator's law: Gaussian around the wall's noise-free profile with ``noise_sd`` (a
+        clipped reading: the mass beyond the clip).  A noise-free wall uses a standard
+        deviation of float rounding, so the nearest curve wins and exact ties (curves
+        crossing, saturation) go to the more frequent wall.  The prior is each wall's share of
+        the split's own steps in ``truth`` (not the law's uniform prior): a label from one
+        reading cannot beat it on this split, so it bounds every single-reading method (the
+        ``@bound-single-reading`` reference row).  On a short split that visits few walls this
+        prior alone says much; on the standard wall it adds about 0.01 ARI to the uniform one.
         """
         theta = np.asarray(obs.motor, np.float64).reshape(len(obs), -1)[:, 0]
         reading = np.asarray(obs.sensor, np.float64).reshape(len(obs), -1)[:, 0]
