@@ -282,8 +282,8 @@ class Wall(World):
         clipped reading: the mass beyond the clip).  A noise-free wall uses a standard
         deviation of float rounding, so the nearest curve wins and exact ties (curves
         crossing, saturation) go to the more frequent wall.  The prior is each wall's share of
-        the split's own steps in ``truth`` (not the law's uniform prior): a label from one
-        reading cannot beat it on this split, so it bounds every single-reading method (the
+        the split's own steps in ``truth`` (not the law's uniform prior): no label from one reading
+        does better on this split in expectation, so it bounds the single-reading methods (the
         ``@bound-single-reading`` reference row).  On a short split that visits few walls this
         prior alone says much; on the standard wall it adds about 0.01 ARI to the uniform one.
         """
