@@ -14,6 +14,11 @@ pipeline follows the form of the agent's body as its description states it
   recurrent subgraph (the first scene's background, the paper's "weakly predictable" one).
 * a camera of receptive fields with a saccade set (the retina) — the paper skips the subgraph step: the K = 10 codebook shared by the fields, then the
   visual-field map read off the predictability of field pairs per saccade.
+* pixels and command ids only (the retina with a hidden body) — the paper's idea at pixel level:
+  sensors whose values predict each other across a saccade see the same scene point.  Per
+  command id, the correlation over train transitions of every sensor before with every sensor
+  after; each sensor after takes the best-correlated sensor before as its source (the pixel
+  map) where that correlation beats what two different scene points reach, else -1.
 """
 from __future__ import annotations
 
@@ -24,14 +29,17 @@ from smcbench import graph
 from smcbench.states import KMeansStates, PatchStates, encode_fields, field_codebook, sensorimotor_features
 
 
-FORMS = ("continuous", "patches", "fields")
+FORMS = ("continuous", "patches", "fields", "pixels")
 
 
 def sensorimotor_form(description: dict) -> str:
-    """The body's form: ``"fields"`` (receptive fields listed), ``"continuous"`` (no discrete
+    """The body's form: ``"fields"`` (receptive fields listed), ``"pixels"`` (a count of
+    command ids and of pixels, nothing of their geometry), ``"continuous"`` (no discrete
     command set), else ``"patches"`` (discrete displacements between sensor positions)."""
     if description.get("fields") is not None:
         return "fields"
+    if description.get("commands") is None and description.get("n_commands") is not None:
+        return "pixels"
     if description.get("commands") is None:
         return "continuous"
     return "patches"
@@ -78,6 +86,9 @@ class Pipeline:
     def visual_field_map(self) -> np.ndarray:
         return self.visual_field_map_
 
+    def pixel_map(self) -> np.ndarray:
+        return self.pixel_map_
+
     # -- forms ------------------------------------------------------------------------------------
     def _fit_continuous(self, obs) -> None:
         model = KMeansStates(self.n_states, seed=self.seed).fit(sensorimotor_features(obs))
@@ -116,3 +127,45 @@ class Pipeline:
             pairs, sacc, len(commands))
         self.partition_ = np.zeros(1, np.int64)
         self.fallback_ = 0
+
+    def _fit_pixels(self, obs) -> None:
+        n_commands = int(obs.description["n_commands"])
+        ids = np.asarray(obs.command)[:, 0].astype(np.int64)
+        self.pixel_map_, self.pixel_threshold_ = pixel_source_map(
+            obs.sensor, ids, *obs.transitions(), n_commands)
+        self.partition_ = np.zeros(1, np.int64)
+        self.fallback_ = 0
+
+
+def standardized(x: np.ndarray) -> np.ndarray:
+    """Columns of ``x`` with mean 0 and variance 1 (constant columns stay 0)."""
+    x = np.asarray(x, np.float64)
+    sd = x.std(axis=0)
+    return (x - x.mean(axis=0)) / np.where(sd > 0, sd, 1.0)
+
+
+def pixel_source_map(sensor: np.ndarray, ids: np.ndarray, before: np.ndarray, after: np.ndarray,
+                     n_commands: int) -> tuple[np.ndarray, float]:
+    """(pixel map (n_commands, n_pixels), threshold): per command id, each sensor's source.
+
+    ``corr[q][p, a]`` is the correlation over the transitions (``before`` -> ``after`` steps)
+    of command q between sensor a before and sensor p after; p's source is its best a.  A
+    source is kept where its correlation exceeds the threshold: the highest correlation
+    between two different sensors of one reading (what two different scene points reach),
+    measured on the same observations; a sensor whose best source does not beat it gets -1.
+    """
+    z = standardized(sensor)
+    same_time = z.T @ z / len(z)
+    np.fill_diagonal(same_time, -np.inf)
+    threshold = float(same_time.max()) if len(z) > 1 else 1.0
+    out = np.full((n_commands, z.shape[1]), -1, np.int64)
+    q_of = ids[after]
+    for q in range(n_commands):                 # one (n_pixels x n_pixels) product per command
+        sel = q_of == q
+        if sel.sum() < 2:
+            continue
+        a, b = standardized(sensor[before[sel]]), standardized(sensor[after[sel]])
+        corr = b.T @ a / sel.sum()
+        best = corr.argmax(axis=1)
+        out[q] = np.where(corr[np.arange(len(best)), best] > threshold, best, -1)
+    return out, threshold

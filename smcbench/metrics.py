@@ -1,4 +1,4 @@
-"""Scores: contingency recovery (ARI, AMI), log-likelihood, visual-field map, predictability.
+"""Scores: contingency recovery (ARI, AMI), log-likelihood, visual-field and pixel maps, predictability.
 
 Pure functions of arrays.  Which steps are scored, and against which label, is decided by the
 evaluator; here only the arithmetic lives.
@@ -38,6 +38,36 @@ def bits_gained(ll: float, ll_marginal: float) -> float:
 def map_accuracy(predicted: np.ndarray, truth: np.ndarray) -> float:
     """Fraction of (saccade, field) entries whose source field (or -1) is right."""
     return float(np.mean(np.asarray(predicted) == np.asarray(truth)))
+
+
+def pixel_map_score(predicted: np.ndarray, truth: np.ndarray) -> float:
+    """Chance-corrected share of (saccade, pixel) entries whose source pixel (or -1) is right.
+
+    ``(acc - acc0) / (1 - acc0)`` with ``acc`` the share of entries right and ``acc0`` the share
+    the all -1 map gets (a map that says nothing): that map scores 0, the truth 1, a map right
+    on half the sourced entries and -1 elsewhere 0.5.  Equivalently: (sources right - sources
+    claimed where the truth has none) / entries with a source, so a wrong claim where there is
+    no source costs a point and a wrong source where there is one costs as much as abstaining.
+    """
+    predicted, truth = np.asarray(predicted), np.asarray(truth)
+    if predicted.shape != truth.shape:
+        raise ValueError(f"pixel map of shape {predicted.shape}, expected {truth.shape}")
+    n_sourced = int((truth >= 0).sum())
+    if n_sourced == 0:
+        raise ValueError("the true pixel map has no sourced entry: the score is undefined")
+    right = int(((predicted == truth) & (truth >= 0)).sum())
+    false_claims = int(((predicted >= 0) & (truth < 0)).sum())
+    return float((right - false_claims) / n_sourced)
+
+
+def expand_field_map(field_map: np.ndarray, fields: np.ndarray, n_pixels: int) -> np.ndarray:
+    """A visual-field map (Q, F) as a pixel map (Q, n_pixels): the j-th pixel of field b takes
+    the j-th pixel of its source field a as its source (-1 where the field has none)."""
+    field_map, fields = np.asarray(field_map, np.int64), np.asarray(fields, np.int64)
+    out = np.full((len(field_map), n_pixels), -1, np.int64)
+    src = np.where(field_map[..., None] >= 0, fields[np.maximum(field_map, 0)], -1)   # (Q, F, m)
+    out[:, fields] = src
+    return out
 
 
 def mutual_information_bits(a: np.ndarray, b: np.ndarray, k: int) -> float:

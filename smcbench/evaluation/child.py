@@ -103,6 +103,9 @@ def main(reply_fd: int) -> None:
         if job.get("want_map") and callable(getattr(method, "visual_field_map", None)):
             stage = "visual_field_map"
             outputs["visual_field_map"] = method.visual_field_map()
+        if job.get("want_pixel_map") and callable(getattr(method, "pixel_map", None)):
+            stage = "pixel_map"
+            outputs["pixel_map"] = method.pixel_map()
         if queries is not None and callable(getattr(method, "predict_log_proba", None)):
             stage = "predict_log_proba"
             outputs["log_proba"] = method.predict_log_proba(queries)

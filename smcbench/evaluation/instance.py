@@ -48,7 +48,8 @@ class Instance:
     def expected(self) -> Expected:
         """The shapes this instance admits in a method's reply."""
         return Expected(len(self.train), len(self.test), len(self.queries),
-                        self.queries.n_outcomes, self.world.map_shape)
+                        self.queries.n_outcomes, self.world.map_shape,
+                        self.world.pixel_map_shape)
 
     # -- hidden (read once the methods are done) -------------------------------------------
     @cached_property

@@ -21,7 +21,8 @@ NORMALISATION_TOL = 1e-4
 #: bytes of a reply's JSON header at most (errors, timings, summary_)
 MAX_HEADER = 1 << 20
 #: stages a method's process may report an error at
-STAGES = ("receive", "import", "fit", "predict", "visual_field_map", "predict_log_proba", "reply")
+STAGES = ("receive", "import", "fit", "predict", "visual_field_map", "pixel_map",
+          "predict_log_proba", "reply")
 
 #: the declared output format, checked by :func:`parse_reply` and :func:`check_outputs`
 EXPECTED_OUTPUT_FORMAT = {
@@ -33,6 +34,10 @@ EXPECTED_OUTPUT_FORMAT = {
     "visual_field_map()": "required where the world scores a visual-field map (retina), else "
                           "not called; numpy.ndarray of integer dtype, shape (n_saccades, "
                           "n_fields), entries in [-1, n_fields)",
+    "pixel_map()": "required where the world scores a pixel map (retina with a hidden body), "
+                   "else not called; numpy.ndarray of integer dtype, shape (n_saccades, "
+                   "n_pixels): entry [q, p] the sensor whose reading before saccade q pixel p "
+                   "reads after it, or -1; entries in [-1, n_pixels)",
 }
 
 
@@ -57,6 +62,7 @@ class Expected:
     n_queries: int
     n_outcomes: int
     map_shape: tuple[int, int] | None = None
+    pixel_map_shape: tuple[int, int] | None = None
 
     def arrays(self) -> dict[str, tuple[str, str, tuple]]:
         """Output name -> (what it is called in messages, dtype kinds, shape)."""
@@ -65,6 +71,8 @@ class Expected:
                "log_proba": ("predict_log_proba(queries)", "f", (self.n_queries, self.n_outcomes))}
         if self.map_shape is not None:
             out["visual_field_map"] = ("visual_field_map()", "iu", self.map_shape)
+        if self.pixel_map_shape is not None:
+            out["pixel_map"] = ("pixel_map()", "iu", self.pixel_map_shape)
         return out
 
     def max_reply_bytes(self) -> int:
@@ -87,7 +95,7 @@ class Foreign:
 def _check_declared(what: str, kinds: str, shape: tuple, dtype, got_shape) -> None:
     if dtype is not None and np.dtype(dtype).kind not in kinds:
         rule = "integer labels" if kinds == "iu" else "floats"
-        if what == "visual_field_map()":
+        if what in ("visual_field_map()", "pixel_map()"):
             raise OutputError(f"{what} must return an integer numpy.ndarray")
         raise OutputError(f"{what} must return {rule}, got dtype {dtype}")
     if tuple(got_shape) != tuple(shape):
@@ -182,8 +190,9 @@ def check_log_proba(lp: Any, n: int, k: int) -> np.ndarray:
     return lp.astype(np.float64, copy=False)
 
 
-def check_map(m: Any, shape: tuple[int, int]) -> np.ndarray:
-    what = "visual_field_map()"
+def check_map(m: Any, shape: tuple[int, int], what: str = "visual_field_map()") -> np.ndarray:
+    """A map output (``what``: its name in messages): integer array of ``shape``, entries in
+    [-1, shape[1])."""
     if isinstance(m, Foreign) or not isinstance(m, np.ndarray) or m.dtype.kind not in "iu":
         raise OutputError(f"{what} must return an integer numpy.ndarray")
     if m.shape != shape:
@@ -222,6 +231,12 @@ def check_outputs(outputs: dict[str, Any], expected: Expected) -> dict[str, Any]
                               f"visual_field_map() returning an integer array of shape "
                               f"{tuple(expected.map_shape)} (see EXPECTED_OUTPUT_FORMAT)")
         out["visual_field_map"] = check_map(outputs["visual_field_map"], expected.map_shape)
+    if expected.pixel_map_shape is not None:
+        if "pixel_map" not in outputs:          # its headline would be missing, silently
+            raise OutputError(f"this world is scored by the method's pixel map: define "
+                              f"pixel_map() returning an integer array of shape "
+                              f"{tuple(expected.pixel_map_shape)} (see EXPECTED_OUTPUT_FORMAT)")
+        out["pixel_map"] = check_map(outputs["pixel_map"], expected.pixel_map_shape, "pixel_map()")
     if "summary" in outputs:
         out["summary"] = check_summary(outputs["summary"])
     return out

@@ -86,6 +86,7 @@ def job_message(method: MethodSpec, source: MethodSource, seed: int, k: int | No
            "keep": [str(source.path.parent)],
            "n_contingencies": k, "description": inst.train.description,
            "want_map": inst.world.map_shape is not None,
+           "want_pixel_map": inst.world.pixel_map_shape is not None,
            "queries": {"n_outcomes": int(queries.n_outcomes), "alphabet": sorted(queries.alphabet)}}
     return job, arrays
 

@@ -189,6 +189,11 @@ class World:
         """Shape of the visual-field map a method must return, or None if it returns none."""
         return None
 
+    @property
+    def pixel_map_shape(self) -> tuple[int, int] | None:
+        """Shape of the pixel map a method must return (retina, hidden body), or None."""
+        return None
+
     def scored_steps(self, test_truth: Mapping[str, np.ndarray]) -> ScoredSteps:
         """Default: every test step, against :attr:`truth_label` (none without one)."""
         if not self.truth_label:
