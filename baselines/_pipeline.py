@@ -18,7 +18,8 @@ pipeline follows the form of the agent's body as its description states it
   sensors whose values predict each other across a saccade see the same scene point.  Per
   command id, the correlation over train transitions of every sensor before with every sensor
   after; each sensor after takes the best-correlated sensor before as its source (the pixel
-  map) where that correlation beats what two different scene points reach, else -1.
+  map) where that correlation is nearer to a perfect copy (1) than to what two different scene
+  points reach, else -1.
 """
 from __future__ import annotations
 
@@ -131,8 +132,10 @@ class Pipeline:
     def _fit_pixels(self, obs) -> None:
         n_commands = int(obs.description["n_commands"])
         ids = np.asarray(obs.command)[:, 0].astype(np.int64)
-        self.pixel_map_, self.pixel_threshold_ = pixel_source_map(
-            obs.sensor, ids, *obs.transitions(), n_commands)
+        from threadpoolctl import threadpool_limits
+        with threadpool_limits(1):      # small products: one thread is faster on a shared machine
+            self.pixel_map_, self.pixel_threshold_ = pixel_source_map(
+                obs.sensor, ids, *obs.transitions(), n_commands)
         self.partition_ = np.zeros(1, np.int64)
         self.fallback_ = 0
 
@@ -150,14 +153,15 @@ def pixel_source_map(sensor: np.ndarray, ids: np.ndarray, before: np.ndarray, af
 
     ``corr[q][p, a]`` is the correlation over the transitions (``before`` -> ``after`` steps)
     of command q between sensor a before and sensor p after; p's source is its best a.  A
-    source is kept where its correlation exceeds the threshold: the highest correlation
-    between two different sensors of one reading (what two different scene points reach),
-    measured on the same observations; a sensor whose best source does not beat it gets -1.
+    source is kept where its correlation exceeds the threshold, halfway between a perfect copy
+    (1) and the highest correlation of two different sensors of one reading (what two
+    different scene points reach), both measured on the same observations; a sensor whose
+    best source does not reach it gets -1.
     """
     z = standardized(sensor)
     same_time = z.T @ z / len(z)
     np.fill_diagonal(same_time, -np.inf)
-    threshold = float(same_time.max()) if len(z) > 1 else 1.0
+    threshold = (1.0 + float(same_time.max())) / 2 if len(z) > 1 else 1.0
     out = np.full((n_commands, z.shape[1]), -1, np.int64)
     q_of = ids[after]
     for q in range(n_commands):                 # one (n_pixels x n_pixels) product per command

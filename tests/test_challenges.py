@@ -35,17 +35,22 @@ def test_naive_retina_reads_the_same_light_in_its_own_pixel_order():
     assert not np.array_equal(a.obs["sensor"], b.obs["sensor"])
 
 
-def test_naive_retina_hides_its_permutation_and_scores_in_camera_order(tmp_path):
-    ds = load("retina-naive", 0, overrides=SMALL_RETINA, root=tmp_path)
-    assert "field_permutation" not in str(ds.world.description())
-    assert ds.truth("train").setup["field_permutation"].shape == (4, 25)
-    plain = load("retina", 0, overrides=SMALL_RETINA, root=tmp_path)
+@pytest.mark.parametrize("naive_name, plain_name, extra, hidden, shape, headline", [
+    ("retina-naive", "retina", {}, "pixel_source", (100,), "pixel_map_score"),
+    ("retina-paper", "retina-paper", {"permute_fields": True}, "field_permutation", (4, 25),
+     "visual_field_accuracy")])
+def test_naive_retina_hides_its_permutation_and_scores_in_camera_order(
+        tmp_path, naive_name, plain_name, extra, hidden, shape, headline):
+    ds = load(naive_name, 0, overrides=dict(SMALL_RETINA, **extra), root=tmp_path)
+    assert hidden not in str(ds.world.description())
+    assert ds.truth("train").setup[hidden].shape == shape
+    plain = load(plain_name, 0, overrides=SMALL_RETINA, root=tmp_path)
     # same scenes, same saccades: the outcomes do not depend on the agent's pixel order
     np.testing.assert_array_equal(ds.answers(), plain.answers())
     np.testing.assert_array_equal(ds.queries().alphabet["codebook"], plain.queries().alphabet["codebook"])
     truth = run_one(MethodSpec("@truth"), ds, "known-k", 0)
     ref = run_one(MethodSpec("@truth"), plain, "known-k", 0)
-    assert truth["metrics"]["visual_field_accuracy"] == 1.0
+    assert truth["metrics"][headline] == 1.0
     assert truth["metrics"]["bits_gained"] == pytest.approx(ref["metrics"]["bits_gained"])
     assert truth["metrics"]["bits_gained"] > 0.3
 

@@ -75,14 +75,21 @@ def test_likelihood_rewards_the_right_partition(name, over, label):
     assert nll["one group"] > nll["truth"] and nll["singletons"] > nll["truth"], nll
 
 
-def test_environment_predictability_vanishes_on_noise():
+@pytest.mark.parametrize("suffix", ["", "-paper"])
+def test_environment_predictability_vanishes_on_noise(suffix):
     vals = {}
     for name in ("retina", "retina-noise"):
-        spec = resolve(name, {"train_scenes": 60, "test_scenes": 40, "n_queries": 500})
+        spec = resolve(name + suffix, {"train_scenes": 60, "test_scenes": 40, "n_queries": 500})
         ds = in_memory(spec, 0)
+        w = ds.world
+        if w.body_hidden:   # the true map in the agent's own pixel order
+            true = {"pixel_map": w.map_to_agent(w.pixel_map(), ds.truth("train").setup["pixel_source"])}
+        else:
+            true = {"visual_field_map": w.visual_field_map()}
         m = score(Instance(ds), {"labels_train": np.zeros(len(ds.observations("train")), np.int64),
-                       "labels_test": np.zeros(len(ds.observations("test")), np.int64),
-                       "visual_field_map": ds.world.visual_field_map()}, 0.5)
+                                 "labels_test": np.zeros(len(ds.observations("test")), np.int64),
+                                 **true}, 0.5)
+        assert m["pixel_map_score"] == 1.0
         vals[name] = m["env_predictability_bits"]
     assert vals["retina"] > 0.2 and vals["retina-noise"] < 0.05, vals
 

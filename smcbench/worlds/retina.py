@@ -137,15 +137,15 @@ class Retina(World):
         return {"visual_field_map": self.visual_field_map()}
 
     def setup_truth(self, setup: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """The agent's pixel order: ``field_permutation[b, j]`` is the pixel of field b (row-major
-        within the field) that its sensor j reads (naive agent); with a hidden body,
-        ``pixel_source[j]`` is the camera pixel (row-major) the agent's sensor j reads."""
-        out = {}
-        if self.permute_fields:
-            out["field_permutation"] = np.asarray(setup["field_permutation"])
+        """The agent's pixel order: with a hidden body, ``pixel_source[j]`` is the camera pixel
+        (row-major) its sensor j reads (any field permutation included); else, for a naive agent,
+        ``field_permutation[b, j]`` is the pixel of field b (row-major within the field) that its
+        sensor j of that field reads."""
         if self.body_hidden:
-            out["pixel_source"] = self.pixel_source(setup)
-        return out
+            return {"pixel_source": self.pixel_source(setup)}
+        if self.permute_fields:
+            return {"field_permutation": np.asarray(setup["field_permutation"])}
+        return {}
 
     # -- the agent's pixel order ---------------------------------------------------------------
     def setup(self, rng: np.random.Generator) -> dict[str, np.ndarray]:
