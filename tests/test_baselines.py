@@ -53,16 +53,18 @@ def test_baselines_on_small_world_instances(name):
 
 
 def test_spectral_recovers_the_visual_field_and_the_noise_control():
+    """The paper's setting (fields and saccade vectors in the description)."""
     res = {}
-    for ds in ("retina", "retina-noise"):
+    for ds in ("retina-paper", "retina-noise-paper"):
         rec = evaluate(BASELINES["Spectral"], ds, seeds=[0], tracks=["known-k"], overrides=RETINA,
                        limits=LIMITS, command="test")[0]
         assert rec["status"] == "ok", rec["error"]
         res[ds] = rec["metrics"]
-    assert res["retina"]["visual_field_accuracy"] == 1.0
-    assert res["retina-noise"]["visual_field_accuracy"] == 1.0
-    assert res["retina"]["env_predictability_bits"] > 0.2
-    assert res["retina-noise"]["env_predictability_bits"] < 0.05
+    assert res["retina-paper"]["visual_field_accuracy"] == 1.0
+    assert res["retina-noise-paper"]["visual_field_accuracy"] == 1.0
+    assert res["retina-paper"]["pixel_map_score"] == 1.0     # one field width: fields = pixels
+    assert res["retina-paper"]["env_predictability_bits"] > 0.2
+    assert res["retina-noise-paper"]["env_predictability_bits"] < 0.05
 
 
 def test_baselines_are_installed_entry_points():

@@ -186,7 +186,7 @@ def test_load_by_name_generates_into_the_data_folder(tmp_path, monkeypatch):
     monkeypatch.setenv("SMCBENCH_DATA", str(tmp_path))
     ds = smcbench.load("retina-noise", seed=1, overrides=SMALL["retina-noise"])
     assert ds.path.parent == tmp_path and ds.seed == 1
-    assert ds.truth("test").static["visual_field_map"].shape == (8, 4)
+    assert ds.truth("test").static["pixel_map"].shape == (8, 100)
 
 
 def test_cli_reports_bad_input_in_one_line(tmp_path, capsys, monkeypatch):

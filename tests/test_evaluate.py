@@ -98,8 +98,8 @@ def test_references_and_chance_levels(small_instances):
         truth = evaluate("@truth", name, seeds=[0], tracks=["known-k"], overrides=SMALL[name])[0]
         chance = evaluate("@chance", name, seeds=[0], tracks=["known-k"], overrides=SMALL[name])[0]
         if name.startswith("retina"):
-            assert truth["metrics"]["visual_field_accuracy"] == 1.0
-            assert chance["metrics"]["visual_field_accuracy"] < 0.5
+            assert truth["metrics"]["pixel_map_score"] == 1.0
+            assert chance["metrics"]["pixel_map_score"] < 0
             assert truth["metrics"]["ari"] is None
         else:
             assert truth["metrics"]["ari"] == 1.0 and truth["metrics"]["ami"] == pytest.approx(1.0)

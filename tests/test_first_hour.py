@@ -51,7 +51,8 @@ def methods_file(tmp_path):
 
 
 def _error(method: str, dataset: str = "wall") -> str:
-    (rec,) = evaluate(method, dataset, seeds=[0], tracks=["known-k"], overrides=SMALL[dataset])
+    (rec,) = evaluate(method, dataset, seeds=[0], tracks=["known-k"],
+                      overrides=SMALL[dataset.removesuffix("-paper")])
     assert rec["status"] == "error"
     return rec["error"]["message"]
 
@@ -76,6 +77,8 @@ def test_a_failing_fit_names_the_users_own_line_by_its_path(methods_file):
 
 def test_a_retina_method_without_a_map_is_told_what_to_define(methods_file):
     msg = _error(f"{methods_file}:NoMap", "retina")
+    assert "pixel_map()" in msg and "(8, 100)" in msg, msg
+    msg = _error(f"{methods_file}:NoMap", "retina-paper")
     assert "visual_field_map()" in msg and "(8, 4)" in msg, msg
 
 
