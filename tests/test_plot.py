@@ -22,7 +22,9 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
     root = tmp_path_factory.mktemp("plot-data")
-    return {name: smcbench.load(name, seed=0, overrides=SMALL[name], root=root)
+    # the retina figures are the paper's: its setting (fields and saccade vectors described)
+    paper = {"retina": "retina-paper", "retina-noise": "retina-noise-paper"}
+    return {name: smcbench.load(paper.get(name, name), seed=0, overrides=SMALL[name], root=root)
             for name in ("wall", "objects", "retina", "retina-noise")}
 
 
@@ -208,10 +210,10 @@ CHALLENGE_SMALL = {
     "objects": SMALL["objects"],
     "objects-local": SMALL["objects"],
     "objects-noisy": SMALL["objects"],
-    "retina": SMALL["retina"],
-    "retina-naive": SMALL["retina"],
-    "retina-noise": SMALL["retina-noise"],
-    "retina-naive-noise": SMALL["retina-noise"],
+    "retina-paper": SMALL["retina"],
+    "retina-naive-paper": SMALL["retina"],
+    "retina-noise-paper": SMALL["retina-noise"],
+    "retina-naive-noise-paper": SMALL["retina-noise"],
 }
 
 
@@ -242,7 +244,7 @@ def test_challenge_statistics(tmp_path):
     assert len(analysis.first_occurrences(clean)) < len(obs)
     assert (analysis.scene_presence(obs.sensor, obs.episode) == 1).all()
     assert (analysis.scene_presence(clean, obs.episode) > 1).any()
-    retina = smcbench.load("retina-noise", 0, overrides=SMALL["retina-noise"], root=root)
+    retina = smcbench.load("retina-noise-paper", 0, overrides=SMALL["retina-noise"], root=root)
     s = analysis.retina_statistics(retina)
     assert s.accuracy == 1.0
     assert s.ratio[s.true].min() > 0.5 > s.ratio[~s.true].max()

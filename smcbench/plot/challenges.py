@@ -365,7 +365,8 @@ CHALLENGE_FIGURES = {
     "challenge-wall-unknown-k.png": ("wall-unknown-k",),
     "challenge-objects-local.png": ("objects", "objects-local"),
     "challenge-objects-noisy.png": ("objects-noisy",),
-    "challenge-retina-naive.png": ("retina", "retina-naive", "retina-noise", "retina-naive-noise"),
+    "challenge-retina-naive.png": ("retina-paper", "retina-naive-paper", "retina-noise-paper",
+                                   "retina-naive-noise-paper"),
 }
 
 

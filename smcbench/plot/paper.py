@@ -333,8 +333,11 @@ def plot_all(out_dir: str | Path, results_dir: str | Path | None = None, seed: i
     paths.append(transition_matrix(m, out / "objects-transition-matrix.png"))
     paths.append(objects_scene(m, objects, out / "objects-scene.png"))
     del m
-    squares = load("retina", seed=seed, overrides=overrides.get("retina"))
-    noise = load("retina-noise", seed=seed, overrides=overrides.get("retina-noise"))
+    # the paper's figure: the paper's setting (fields and saccade vectors in the description)
+    squares = load("retina-paper", seed=seed,
+                   overrides=overrides.get("retina-paper", overrides.get("retina")))
+    noise = load("retina-noise-paper", seed=seed,
+                 overrides=overrides.get("retina-noise-paper", overrides.get("retina-noise")))
     paths.append(retina_slices(squares, noise, out / "retina-slices.png"))
     if results_dir is not None and Path(results_dir).is_dir() and analysis.sweep_table(results_dir):
         paths.append(difficulty_sweep(results_dir, out / "difficulty-sweep.png"))
