@@ -21,7 +21,7 @@ from conftest import ROOT, run_main
 QUICK_DATASETS = ("wall", "objects", "retina", "retina-noise", "wall-sweep-0.1", "wall-sweep-1")
 #: every metric any world's table reads (each record carries them all)
 METRICS = ("ari", "ami", "nll_nats", "bits_gained", "n_excluded", "visual_field_accuracy",
-           "env_predictability_bits")
+           "pixel_map_score", "env_predictability_bits")
 
 
 def synthetic_record(dataset: str, label: str, track: str, seed: int, score: float) -> dict:
