@@ -11,6 +11,7 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -19,7 +20,7 @@ from ..dataset import Dataset
 from ..methods import MethodError, MethodSource, MethodSpec, locate, scorer_hash
 from ..records import SCHEMA, seal
 from .instance import Instance
-from .outputs import Expected, OutputError, check_outputs, parse_reply
+from .outputs import Expected, OutputError, check_outputs, check_summary, parse_reply
 from .references import REFERENCES, reference_outputs
 from .sandbox import Limits, run_method
 from .scoring import score
@@ -159,9 +160,13 @@ def conclude(ran: Ran, inst: Instance, track: str, seed: int, command: str,
     base = skeleton(ran.block, dataset_block(inst.dataset), track, seed,
                     inst.world.n_contingencies, command)
     if ran.expected is None:                                 # a reference row
-        outputs = reference_outputs(ran.method.name, inst, seed)
+        t0 = time.perf_counter()
+        outputs = reference_outputs(ran.method.name, inst, seed, track)
+        fit_s = round(time.perf_counter() - t0, 3)
+        extra = {"summary": check_summary(outputs["summary"])} if "summary" in outputs else {}
         return seal(dict(base, status="ok", error=None, metrics=score(inst, outputs, alpha),
-                         timing={"fit_s": 0.0, "predict_s": 0.0, "peak_memory_mb": None}))
+                         timing={"fit_s": fit_s, "predict_s": 0.0, "peak_memory_mb": None},
+                         **extra))
     outcome, expected = ran.outcome, ran.expected
     timing = {"wall_s": outcome.wall_s, "cpu_s": outcome.cpu_s,
               "peak_memory_mb": outcome.peak_memory_mb}

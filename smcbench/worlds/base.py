@@ -246,6 +246,30 @@ class World:
         the truth (each state takes the majority truth label of its train steps)."""
         raise NotImplementedError(f"world {self.name!r} has no oracle")
 
+    def single_reading_bound(self, setup_truth: Mapping[str, np.ndarray], obs,
+                             truth: Mapping[str, np.ndarray]) -> np.ndarray | None:
+        """The ``@bound-single-reading`` labels of one split: each step's Bayes-optimal label
+        from its own reading (sensor and motor) alone, which no method labelling steps one
+        reading at a time can beat; None for a world without per-step truth.
+
+        Default: the majority truth label of the split's steps with the same reading (exact
+        identity; steps labelled -1 do not vote), Bayes-optimal on that sample.  With
+        continuous readings every reading is its own group and this is the truth itself, a
+        bound but not a tight one: such a world overrides this with its posterior.
+        """
+        if not self.truth_label:
+            return None
+        label = np.asarray(truth[self.truth_label], np.int64)
+        rows = np.column_stack([np.asarray(obs.sensor, np.float64).reshape(len(label), -1),
+                                np.asarray(obs.motor, np.float64).reshape(len(label), -1)])
+        key = np.ascontiguousarray(rows).view(np.dtype((np.void, 8 * rows.shape[1]))).ravel()
+        group = np.unique(key, return_inverse=True)[1].ravel()
+        ok = label >= 0
+        k = int(label.max(initial=0)) + 1
+        votes = np.bincount(group[ok] * k + label[ok],
+                            minlength=(int(group.max(initial=0)) + 1) * k).reshape(-1, k)
+        return votes.argmax(axis=1)[group].astype(np.int64)
+
     def extra_metrics(self, train, test, queries, outputs: Mapping[str, np.ndarray]
                       ) -> dict[str, Any]:
         """Metrics of this world beyond ARI/AMI and prediction (default: none)."""

@@ -1,0 +1,48 @@
+"""The built-in shortcut suite: reference rows that by construction cannot discover
+contingencies, computed by the evaluator on every dataset and scored like a method.
+
+Each shortcut receives exactly what a submitted method receives (:class:`.common.Given`) and
+nothing else, and is a deterministic function of it and the evaluation seed:
+
+* ``@shortcut-static`` — the most stable clustering of single readings (:mod:`.static`);
+* ``@shortcut-lookup`` — prediction queries looked up in the observations (:mod:`.lookup`);
+* ``@shortcut-description`` — the description and command ids only (:mod:`.blind`);
+* ``@shortcut-sensor`` — sensor values alone (:mod:`.blind`);
+* ``@shortcut-time`` — time and episode indices alone (:mod:`.blind`).
+
+A dataset is certified when every shortcut stays well below the methods that use the
+sensorimotor structure (:mod:`smcbench.certification`).
+"""
+from __future__ import annotations
+
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from .blind import description_only, sensor_only, time_only
+from .common import Given
+from .lookup import lookup
+from .static import static
+
+#: the suite, by reference-row name
+SHORTCUTS: dict[str, Callable[[Given], dict[str, Any]]] = {
+    "@shortcut-static": static,
+    "@shortcut-lookup": lookup,
+    "@shortcut-description": description_only,
+    "@shortcut-sensor": sensor_only,
+    "@shortcut-time": time_only,
+}
+
+
+def shortcut_outputs(name: str, given: Given,
+                     structure_free: Mapping[str, np.ndarray]) -> dict[str, Any]:
+    """Outputs of shortcut ``name``: what it returns over the world's structure-free outputs
+    (a shortcut that draws no map keeps the world's empty map), labels as int64."""
+    out = dict(structure_free)
+    out.update(SHORTCUTS[name](given))
+    out["labels_train"] = np.asarray(out["labels_train"], np.int64)
+    out["labels_test"] = np.asarray(out["labels_test"], np.int64)
+    return out
+
+
+__all__ = ["SHORTCUTS", "Given", "shortcut_outputs"]
