@@ -24,16 +24,23 @@ def known_k(spec: Any, world: Any) -> str:
     return str(world.n_contingencies)
 
 
-def datasets_table() -> str:
-    """One row per standard dataset: world, version, sizes, known-k, description."""
+def datasets_table(results: Path | None = Path("results")) -> str:
+    """One row per standard dataset: world, version, sizes, known-k, its certification mark
+    (from the records of its current version under ``results``, if any), description."""
+    from .certification import certificates_from_results, mark
+    from .leaderboard import HEADLINE_TRACK
     from .spec import resolve, standard_names
-    rows = [("name", "world", "version", "train", "test", "k", "description")]
+    certs = certificates_from_results(results, HEADLINE_TRACK) if results is not None else {}
+    rows = [("name", "world", "version", "train", "test", "k", "certification", "description")]
     for name in standard_names():
         spec = resolve(name)
         world = spec.make_world()
         unit = type(world).size_unit
+        cert = certs.get(name)
+        shown = mark(cert) if cert is not None or spec.role != "paper" else \
+            "paper setting, not certified"
         rows.append((name, spec.world, spec.version, f"{world.split_size('train')} {unit}",
-                     f"{world.split_size('test')} {unit}", known_k(spec, world),
+                     f"{world.split_size('test')} {unit}", known_k(spec, world), shown,
                      spec.description))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(r[:-1], widths)) + "  " + r[-1]

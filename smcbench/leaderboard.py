@@ -27,6 +27,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
+from .certification import CERTIFICATION_TEXT, certificates, certification_lines, mark
 from .files import atomic_write
 from .records import Record, RecordError, iter_records, validate
 from .spec import SpecError, dataset_names, resolve
@@ -40,6 +41,7 @@ HEADLINE = ("wall", "objects", "retina", "retina-noise", "wall-lowdata", "wall-u
 #: the track a headline column shows (default: known-k)
 HEADLINE_TRACK = {"wall-unknown-k": "unknown-k"}
 HEADLINE_TITLE = "## Headline (known-k track; wall-unknown-k: unknown-k track)"
+CERTIFICATION_TITLE = "## Certification"
 
 
 class LeaderboardError(ValueError):
@@ -426,7 +428,12 @@ def _board(records: list[dict], keys=None) -> tuple[str, list[str]]:
     sections = [Section(name, track, recs, verified)
                 for (name, track), recs in _sections(records).items()]
     out = ["# smcbench leaderboard", "", HEADER, "", STATS_TEXT, ""]
-    out += [HEADLINE_TITLE, ""] + headline(records, verified, sections) + [""]
+    certs = certificates(records, HEADLINE_TRACK,
+                         [n for n in dict.fromkeys(sec.name for sec in sections)])
+    out += [HEADLINE_TITLE, ""] + headline(records, verified, sections, certs) + [""]
+    if certs:
+        out += [CERTIFICATION_TITLE, "", CERTIFICATION_TEXT, ""] + certification_lines(
+            certs, md_cell) + [""]
     for sec in sections:
         if not sec.name.startswith("wall-sweep-"):
             out += [f"## {sec.heading}", ""] + section_table(
@@ -522,13 +529,14 @@ def summary_tables(sections: list[Section]) -> tuple[list[str], list[str], list[
 
 
 def headline(records: list[dict], verified: Callable[[dict], bool] = _never,
-             sections: list[Section] | None = None) -> list[str]:
+             sections: list[Section] | None = None, certs: dict | None = None) -> list[str]:
     """Known-k ARI (retina: visual-field accuracy) per dataset and method: the README table.
 
     A dataset listed in ``HEADLINE_TRACK`` shows that track instead (wall-unknown-k: unknown-k).
     Each cell is the mean ± 95 % t half-width over seeds; ◆ marks the column's best group and †
     a method not ranked there (:class:`Section`).  Verified records (``verified(rec)``) make
-    their own rows, marked ✓.
+    their own rows, marked ✓.  With ``certs`` (:func:`smcbench.certification.certificates`)
+    a last row gives each dataset's certification mark.
     """
     records = _typed(records)
     names = [n for n in HEADLINE if any(r.dataset.name == n for r in records)]
@@ -578,6 +586,9 @@ def headline(records: list[dict], verified: Callable[[dict], bool] = _never,
                 cell += UNRANKED_MARK
             cells.append(cell)
         lines.append("| " + " | ".join(cells) + " |")
+    if certs:
+        lines.append("| certification | " + " | ".join(md_cell(mark(certs.get(n)))
+                                                     for n in names) + " |")
     return lines
 
 
@@ -690,10 +701,18 @@ START, END = "<!-- leaderboard:start -->", "<!-- leaderboard:end -->"
 
 
 def readme_block(leaderboard_text: str) -> str:
+    """README's block: the headline table, then the certification section when there is one."""
     lines = leaderboard_text.split("\n")
     i = lines.index(HEADLINE_TITLE)
     j = next(k for k in range(i + 2, len(lines)) if not lines[k].startswith("|"))
-    return "\n".join(lines[i + 2:j])
+    block = lines[i + 2:j]
+    if CERTIFICATION_TITLE in lines:
+        c = lines.index(CERTIFICATION_TITLE)
+        end = next((k for k in range(c + 1, len(lines)) if lines[k].startswith("## ")), len(lines))
+        block += ["", "### Certification", *lines[c + 1:end]]
+        while block and not block[-1]:
+            block.pop()
+    return "\n".join(block)
 
 
 def update_readme(readme: Path, leaderboard_text: str) -> None:

@@ -232,7 +232,7 @@ def locate(name: str) -> MethodSource:
 #: same, a test shows it)
 PRESENTATION_MODULES = ("cli.py", "describe.py", "plot", "analysis.py", "leaderboard.py",
                         "export.py", "signing.py", "reproduce.py", "statistics.py", "site.py",
-                        "progress.py", "executors.py", "cluster.py")
+                        "progress.py", "executors.py", "cluster.py", "certification.py")
 
 
 def _package_dir() -> Path:
