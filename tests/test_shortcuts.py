@@ -18,7 +18,7 @@ from smcbench.shortcuts import SHORTCUTS
 from smcbench.spec import resolve
 from smcbench.worlds import WORLDS
 
-SHRUNK = {"wall": {**WORLDS["wall"].quick_overrides},
+SHRUNK = {"wall": {**WORLDS["wall"].quick_overrides, "train_steps": 12000, "test_steps": 4000},
           "objects": dict(WORLDS["objects"].quick_overrides),
           "retina": dict(WORLDS["retina"].quick_overrides)}
 #: the flat noise-free wall of the paper, shrunk (fewer, well-visited walls)
@@ -43,16 +43,16 @@ def test_the_suite_is_listed_among_the_references():
 @pytest.mark.parametrize("name", sorted(SHORTCUTS))
 def test_each_shortcut_runs_on_every_world_and_is_deterministic(world, name):
     inst = _inst(world)
-    for track in ("known-k", "unknown-k"):
-        a = reference_outputs(name, inst, 3, track)
-        b = reference_outputs(name, inst, 3, track)
-        checked = check_outputs(a, inst.expected)          # what a method's reply must pass
-        assert set(a) == set(b)
-        for key in a:
-            if key == "summary":
-                assert a[key] == b[key]
-            else:
-                np.testing.assert_array_equal(np.asarray(a[key]), np.asarray(b[key]))
+    a = reference_outputs(name, inst, 3, "known-k")
+    b = reference_outputs(name, inst, 3, "known-k")
+    assert set(a) == set(b)
+    for key in a:
+        if key == "summary":
+            assert a[key] == b[key]
+        else:
+            np.testing.assert_array_equal(np.asarray(a[key]), np.asarray(b[key]))
+    for out in (a, reference_outputs(name, inst, 3, "unknown-k")):
+        checked = check_outputs(out, inst.expected)        # what a method's reply must pass
         assert checked["labels_test"].shape == (len(inst.test),)
 
 

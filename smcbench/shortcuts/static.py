@@ -30,8 +30,8 @@ from .common import Given, nearest_label, rng_for, row_keys, subsample, unlabell
 
 LOG = logging.getLogger(__name__)
 #: readings each half's fit uses, and the common sample both halves label
-FIT_SIZE = 12_000
-CHECK_SIZE = 8_000
+FIT_SIZE = 8_000
+CHECK_SIZE = 5_000
 #: smaller fits for the slow candidates (graph spectra, mixtures), to keep a run in seconds
 FIT_CAP = {"knn-spectral": 3_000, "tangent": 8_000, "radius": 8_000, "gmm": 6_000}
 #: a candidate's labeller: readings (sensor, motor) -> labels
