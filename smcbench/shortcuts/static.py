@@ -281,10 +281,12 @@ def _dims(given: Given) -> int:
 
 def _recurs(given: Given) -> bool:
     """Readings recur exactly (a discrete sensor): at least 5 % of the train readings are
-    seen more than once."""
+    seen more than once, as many distinct values as 10 groups' worth (a saturated continuous
+    sensor, which repeats one value, does not count)."""
     key = row_keys(np.asarray(given.train.sensor))
     _, inv, count = np.unique(key, return_inverse=True, return_counts=True)
-    return bool(np.mean(count[inv.ravel()] > 1) >= 0.05)
+    return bool(np.mean(count[inv.ravel()] > 1) >= 0.05
+                and int((count > 1).sum()) >= 10 * max(given.k, 2))
 
 
 def halves(episode: np.ndarray, seed: int, whole_episodes: bool) -> tuple[np.ndarray, np.ndarray]:
