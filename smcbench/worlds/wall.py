@@ -295,17 +295,32 @@ class Wall(World):
         with np.errstate(divide="ignore"):
             log_prior = np.log(np.bincount(labels, minlength=self.n_walls) / max(len(labels), 1))
         sd = self.noise_sd if self.noise_sd > 0 else 64 * np.finfo(np.float64).eps * self.s_max
-        walls = np.arange(self.n_walls)
+        grid, table = self.relief_table(setup_truth)
         out = np.empty(len(theta), np.int64)
         for a in range(0, len(theta), self.BOUND_CHUNK):
             th, x = theta[a:a + self.BOUND_CHUNK], reading[a:a + self.BOUND_CHUNK, None]
-            mean = np.stack([self.profile(setup_truth, th, np.full(len(th), w)) for w in walls],
-                            axis=1)
+            mean = np.stack([np.interp(th, grid, row) for row in table], axis=1) / np.cos(th)[:, None]
             ll = np.where(x >= self.s_max, log_ndtr((mean - self.s_max) / sd),
                           np.where(x <= self.s_lo, log_ndtr((self.s_lo - mean) / sd),
                                    -0.5 * ((x - mean) / sd) ** 2))
             out[a:a + len(th)] = (ll + log_prior).argmax(axis=1)
         return out
+
+    #: points of the tabulated relief (see :meth:`relief_table`)
+    RELIEF_GRID: ClassVar[int] = 1 << 14
+
+    def relief_table(self, setup: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Each wall's distance along the wall's normal, ``d_w + relief_sd h_w(theta)``, on
+        :data:`RELIEF_GRID` angles over the motor range: ``(grid, (n_walls, len(grid)))``.
+
+        Linear interpolation of this table is within ``Δ² max|h''| relief_sd / 8`` of the law
+        (about 1e-7 at the standard relief's 0.15 rad scale, far below any sensor noise), and
+        costs one interpolation per wall instead of the relief's 64 cosines per step.
+        """
+        grid = np.linspace(-self.theta_max, self.theta_max, self.RELIEF_GRID)
+        table = np.stack([self.profile(setup, grid, np.full(len(grid), w)) * np.cos(grid)
+                          for w in range(self.n_walls)])
+        return grid, table
 
     def oracle_outputs(self, train, test, train_truth: Mapping[str, np.ndarray],
                        seed: int) -> dict[str, np.ndarray]:
