@@ -1,4 +1,5 @@
-"""Scores: contingency recovery (ARI, AMI), log-likelihood, visual-field map, predictability.
+"""Scores: contingency recovery (ARI, AMI, class-balanced recovery), log-likelihood,
+visual-field map, predictability.
 
 Pure functions of arrays.  Which steps are scored, and against which label, is decided by the
 evaluator; here only the arithmetic lives.
@@ -6,6 +7,7 @@ evaluator; here only the arithmetic lives.
 from __future__ import annotations
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 from sklearn.metrics import adjusted_mutual_info_score, adjusted_rand_score
 
 #: AMI's expected-MI term costs O(n * k_true * k_pred); beyond this many label pairs it is skipped
@@ -23,6 +25,64 @@ def ami(truth: np.ndarray, labels: np.ndarray) -> float | None:
     if k_true * k_pred > AMI_MAX_LABEL_PAIRS:
         return None
     return float(adjusted_mutual_info_score(truth, labels))
+
+
+def balanced_accuracy(truth: np.ndarray, labels: np.ndarray) -> float | None:
+    """Chance-corrected mean per-class recall under the best one-to-one matching of labels to
+    classes (Hungarian); None with fewer than two classes.
+
+    Every true class weighs the same whatever its number of steps, so a large class cannot
+    carry the score; a label can stand for one class only, so merging classes costs the recall
+    of all but one of them.  Rescaled as ``(acc - 1/C) / (1 - 1/C)``: 1 for the truth (any
+    label names), 0 for a single label, about 0 for random labels (below 0 when over-split).
+    """
+    truth, labels = np.asarray(truth).ravel(), np.asarray(labels).ravel()
+    if truth.shape != labels.shape:
+        raise ValueError(f"truth and labels differ in length ({truth.size} != {labels.size})")
+    classes, t = np.unique(truth, return_inverse=True)
+    n_cls = len(classes)
+    if n_cls < 2:
+        return None
+    _, lab = np.unique(labels, return_inverse=True)
+    # the non-empty cells of the (class, label) contingency table, each with its recall
+    cell, count = np.unique(t.astype(np.int64) * (int(lab.max()) + 1) + lab, return_counts=True)
+    c_of, l_of = cell // (int(lab.max()) + 1), cell % (int(lab.max()) + 1)
+    recall = count / np.bincount(t, minlength=n_cls)[c_of]
+    # an optimal matching uses, per class, only its n_cls best labels (any other can be swapped
+    # for one of them left free): the assignment runs on at most n_cls**2 columns
+    order = np.lexsort((-recall, c_of))
+    c_of, l_of, recall = c_of[order], l_of[order], recall[order]
+    first = np.searchsorted(c_of, c_of)
+    keep = np.arange(len(c_of)) - first < n_cls
+    cols, col = np.unique(l_of[keep], return_inverse=True)
+    table = np.zeros((n_cls, len(cols)))
+    table[c_of[keep], col] = recall[keep]
+    r, c = linear_sum_assignment(table, maximize=True)
+    acc = table[r, c].sum() / n_cls
+    return float((acc - 1.0 / n_cls) / (1.0 - 1.0 / n_cls))
+
+
+def balanced_recovery(truth: np.ndarray, labels: np.ndarray,
+                      background: int) -> dict[str, float | None]:
+    """Recovery with every contingency weighed equally, where one class (``background``) is
+    most of the steps: ``balanced_recovery`` is the mean of
+
+    * ``ari_objects`` — ARI on the steps whose truth is not ``background`` (can the method tell
+      the other contingencies apart?), and
+    * ``balanced_accuracy`` — the chance-corrected matched per-class recall on all steps, the
+      background one class among the others (:func:`balanced_accuracy`).
+
+    A labelling that only separates the background from the rest scores 0 on the first and
+    1/(C-1) on the second.  With fewer than two non-background classes the first part is
+    undefined (None) and the headline is the balanced accuracy alone.
+    """
+    truth, labels = np.asarray(truth).ravel(), np.asarray(labels).ravel()
+    bal = balanced_accuracy(truth, labels)
+    fg = truth != background
+    ari_fg = ari(truth[fg], labels[fg]) if np.unique(truth[fg]).size >= 2 else None
+    parts = [v for v in (ari_fg, bal) if v is not None]
+    return {"ari_objects": ari_fg, "balanced_accuracy": bal,
+            "balanced_recovery": float(np.mean(parts)) if parts else None}
 
 
 def mean_log_likelihood(log_proba_of_outcome: np.ndarray) -> float:

@@ -22,6 +22,84 @@ def test_ari_of_truth_is_one_and_of_random_labels_is_zero():
     assert metrics.ami(np.arange(5000), np.arange(5000)) is None   # too fine to compute
 
 
+def _dense_balanced_accuracy(truth, labels):
+    """The definition, written the slow way: the whole recall table, then Hungarian."""
+    from scipy.optimize import linear_sum_assignment
+    cls, t = np.unique(truth, return_inverse=True)
+    _, lab = np.unique(labels, return_inverse=True)
+    table = np.zeros((len(cls), lab.max() + 1))
+    np.add.at(table, (t, lab), 1.0)
+    recall = table / table.sum(axis=1, keepdims=True)
+    r, c = linear_sum_assignment(recall, maximize=True)
+    return (recall[r, c].sum() / len(cls) - 1 / len(cls)) / (1 - 1 / len(cls))
+
+
+def test_balanced_accuracy_of_truth_is_one_of_one_label_zero_and_of_random_labels_near_zero():
+    rng = np.random.default_rng(0)
+    truth = rng.choice(4, 40_000, p=[0.76, 0.08, 0.08, 0.08])
+    assert metrics.balanced_accuracy(truth, truth) == 1.0
+    assert metrics.balanced_accuracy(truth, (truth + 7) * 3) == 1.0     # names do not matter
+    assert metrics.balanced_accuracy(truth, np.zeros_like(truth)) == 0.0
+    assert abs(metrics.balanced_accuracy(truth, rng.integers(0, 4, truth.size))) < 0.02
+    # one label per step recovers nothing of any class: below chance
+    assert metrics.balanced_accuracy(truth, np.arange(truth.size)) < -0.3
+    # merging one object into the background loses that object's recall only
+    merged = np.where(truth == 1, 0, truth)
+    assert metrics.balanced_accuracy(truth, merged) == pytest.approx(2 / 3)
+    assert metrics.balanced_accuracy(np.zeros(5, np.int64), np.arange(5)) is None
+    with pytest.raises(ValueError, match=r"truth and labels differ in length \(3 != 2\)"):
+        metrics.balanced_accuracy(np.arange(3), np.arange(2))
+
+
+def test_balanced_accuracy_matches_the_full_hungarian_matching():
+    """The assignment runs on each class's best labels only; that must not change the optimum."""
+    rng = np.random.default_rng(1)
+    for _ in range(300):
+        n_cls, n_lab, n = rng.integers(2, 7), rng.integers(1, 15), rng.integers(5, 80)
+        truth, labels = rng.integers(0, n_cls, n), rng.integers(0, n_lab, n) * 5 - 3
+        if np.unique(truth).size < 2:
+            continue
+        assert metrics.balanced_accuracy(truth, labels) == pytest.approx(
+            _dense_balanced_accuracy(truth, labels), abs=1e-12)
+
+
+def test_balanced_recovery_puts_a_background_versus_objects_labelling_far_below_the_truth():
+    """76 % background: telling background from "an object" scores ARI 0.9 over all steps but
+    1/6 here, since it cannot tell the three objects apart."""
+    rng = np.random.default_rng(2)
+    truth = rng.choice(4, 40_000, p=[0.76, 0.08, 0.08, 0.08])
+    two_groups = (truth > 0).astype(np.int64)
+    assert metrics.ari(truth, two_groups) > 0.8                      # the old headline's flaw
+    two = metrics.balanced_recovery(truth, two_groups, background=0)
+    assert two == pytest.approx({"ari_objects": 0.0, "balanced_accuracy": 1 / 3,
+                                 "balanced_recovery": 1 / 6}, abs=1e-12)
+    assert metrics.balanced_recovery(truth, truth + 10, background=0) == {
+        "ari_objects": 1.0, "balanced_accuracy": 1.0, "balanced_recovery": 1.0}
+    rand = metrics.balanced_recovery(truth, rng.integers(0, 4, truth.size), background=0)
+    assert abs(rand["balanced_recovery"]) < 0.02
+    # objects told apart but the background split in two halves: still well above two groups
+    split_bg = np.where((truth == 0) & (rng.random(truth.size) < 0.5), 9, truth)
+    assert metrics.balanced_recovery(truth, split_bg, 0)["balanced_recovery"] > 0.8
+    # one object only: no ARI among objects, the balanced accuracy alone
+    one = metrics.balanced_recovery(np.array([0, 0, 1, 1]), np.array([0, 1, 1, 1]), 0)
+    assert one["ari_objects"] is None and one["balanced_recovery"] == one["balanced_accuracy"]
+
+
+def test_objects_headline_is_the_balanced_recovery_of_the_scored_patches():
+    spec = resolve("objects", {"grid": 40, "object_size": 12, "train_scenes": 20,
+                               "test_scenes": 6, "n_queries": 300})
+    ds = in_memory(spec, 0)
+    tr, te = ds.truth("train").steps["patch"], ds.truth("test").steps["patch"]
+    inst = Instance(ds)
+    truth = score(inst, {"labels_train": np.maximum(tr, 0), "labels_test": np.maximum(te, 0)}, 0.5)
+    two = score(inst, {"labels_train": (tr > 0).astype(np.int64),
+                       "labels_test": (te > 0).astype(np.int64)}, 0.5)
+    assert ds.world.headline == "balanced_recovery"
+    assert truth["balanced_recovery"] == 1.0 and truth["ari"] == 1.0
+    assert two["balanced_recovery"] == pytest.approx(1 / 6) and two["ari_objects"] == 0.0
+    assert two["ari"] > 0.5                                 # what ARI over all steps said
+
+
 def test_pooled_predictor_is_normalised_and_smoothed():
     rng = np.random.default_rng(1)
     g, x, o = rng.integers(0, 4, 500), rng.integers(0, 3, 500), rng.integers(0, 6, 500)

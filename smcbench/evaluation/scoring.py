@@ -5,7 +5,8 @@ method's checked outputs.  What is scored:
 
 * **contingency recovery** — ARI (and AMI) of the method's test labels against the hidden truth,
   on the steps the world scores (:meth:`World.scored_steps`: for example the objects world
-  excludes patches straddling an edge, and records how many);
+  excludes patches straddling an edge, and records how many), and whatever the world adds on
+  those steps (:meth:`World.recovery_metrics`: the objects world's class-balanced score);
 * **prediction** — mean negative log-likelihood (nats per query) of the outcomes of
   counterfactual queries, answered by the method's ``predict_log_proba`` or by the predictor its
   outputs imply (:meth:`World.implied_log_proba`), and the bits per query gained over the
@@ -47,6 +48,7 @@ def _score(inst: Instance, outputs: Mapping[str, Any], alpha: float | str) -> di
         lab = np.asarray(outputs["labels_test"])[scored.mask]
         m.update(ari=metrics.ari(scored.labels, lab), ami=metrics.ami(scored.labels, lab),
                  n_scored=int(scored.mask.sum()), n_excluded=scored.excluded)
+        m.update(world.recovery_metrics(scored.labels, lab))
     else:
         m.update(ari=None, ami=None, n_scored=0, n_excluded=0)
     train, test = inst.view

@@ -246,6 +246,11 @@ class World:
         the truth (each state takes the majority truth label of its train steps)."""
         raise NotImplementedError(f"world {self.name!r} has no oracle")
 
+    def recovery_metrics(self, truth: np.ndarray, labels: np.ndarray) -> dict[str, Any]:
+        """Metrics of contingency recovery beyond ARI/AMI on the scored steps (their truth and a
+        method's labels), for example a class-balanced score (default: none)."""
+        return {}
+
     def extra_metrics(self, train, test, queries, outputs: Mapping[str, np.ndarray]
                       ) -> dict[str, Any]:
         """Metrics of this world beyond ARI/AMI and prediction (default: none)."""

@@ -15,6 +15,7 @@ from typing import Any, ClassVar, Mapping
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
+from .. import metrics
 from ..predictor import implied_log_proba
 from .base import QuerySet, Rollout, ScoredSteps, World, majority_outputs
 from .policies import LocalWalk, Tour
@@ -26,8 +27,16 @@ class Objects(World):
 
     name: ClassVar[str] = "objects"
     truth_label: ClassVar[str] = "patch"
-    required_metrics: ClassVar[tuple[str, ...]] = ("ari", "ami", "nll_nats", "bits_gained",
-                                                   "n_excluded")
+    #: most scored steps are background: ARI over all steps rewards telling it from "an object"
+    #: without telling the objects apart, so the headline weighs each contingency equally
+    headline: ClassVar[str] = "balanced_recovery"
+    headline_title: ClassVar[str] = "balanced recovery"
+    table_metrics: ClassVar[tuple[tuple[str, str], ...]] = (
+        ("balanced min", "min:balanced_recovery"), ("ARI on objects", "ari_objects"),
+        ("balanced accuracy", "balanced_accuracy"), ("ARI", "ari"), ("AMI", "ami"))
+    required_metrics: ClassVar[tuple[str, ...]] = ("balanced_recovery", "ari_objects",
+                                                   "balanced_accuracy", "ari", "ami",
+                                                   "nll_nats", "bits_gained", "n_excluded")
     size_unit: ClassVar[str] = "scenes"
     quick_overrides: ClassVar[dict[str, Any]] = {
         "grid": 36, "object_size": 10, "min_gap": 2, "train_scenes": 25, "test_scenes": 6,
@@ -259,6 +268,12 @@ class Objects(World):
         lab = np.asarray(test_truth[self.truth_label])
         mask = lab >= 0
         return ScoredSteps(mask, lab[mask], int((~mask).sum()))
+
+    def recovery_metrics(self, truth: np.ndarray, labels: np.ndarray) -> dict[str, Any]:
+        """The class-balanced score on the pure patches (:func:`metrics.balanced_recovery`, the
+        background being label 0): the mean of ARI on object steps and the chance-corrected
+        matched balanced accuracy of background and objects."""
+        return metrics.balanced_recovery(truth, labels, background=0)
 
     def implied_log_proba(self, train, test, outputs: Mapping[str, np.ndarray], queries,
                           answers: np.ndarray, alpha: float | str,
