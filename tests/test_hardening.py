@@ -129,7 +129,7 @@ def test_half_written_record_is_refused_naming_the_file(tmp_path):
         read_record(path)
 
 
-#: one interpreter: generate the small retina and wall instances, score @oracle on each (the
+#: one interpreter: generate the small retina and wall instances, score @state-majority on each (the
 #: baselines' own discretisation, k-means on BLAS threads, then the scorer's predictor)
 HASH_SEED_RUN = """
 import json, sys
@@ -137,7 +137,7 @@ from smcbench.evaluate import evaluate
 from smcbench.spec import resolve
 out = {}
 for name, params in json.loads(sys.argv[1]).items():
-    (rec,) = evaluate("@oracle", [resolve(name, params)], seeds=[0], tracks=["known-k"],
+    (rec,) = evaluate("@state-majority", [resolve(name, params)], seeds=[0], tracks=["known-k"],
                       command="test")
     assert rec["status"] == "ok", rec["error"]
     out[name] = rec["metrics"]

@@ -21,6 +21,7 @@ from conftest import ROOT, run_main
 QUICK_DATASETS = ("wall", "objects", "retina", "retina-noise", "wall-sweep-0.1", "wall-sweep-1")
 #: every metric any world's table reads (each record carries them all)
 METRICS = ("ari", "ami", "nll_nats", "bits_gained", "n_excluded", "visual_field_accuracy",
+           "balanced_recovery", "ari_objects", "balanced_accuracy",
            "env_predictability_bits")
 
 
@@ -48,7 +49,7 @@ def synthetic_record(dataset: str, label: str, track: str, seed: int, score: flo
 def quick_results(tmp_path_factory):
     """The references' records on the quick datasets, one seed, both tracks: synthetic."""
     root = tmp_path_factory.mktemp("lb")
-    scores = {"@truth": 1.0, "@oracle": 0.875, "@chance": 0.01, "@marginal": 0.0}
+    scores = {"@truth": 1.0, "@state-majority": 0.875, "@chance": 0.01, "@marginal": 0.0}
     for label in REFERENCES:
         for dataset in QUICK_DATASETS:
             for track in TRACKS:
@@ -82,7 +83,7 @@ def test_same_records_give_the_same_bytes(quick_results, tmp_path):
     b = write_leaderboard(quick_results / "results", tmp_path / "b.md", variants=True)
     assert a == b and "## wall — known-k" in a and "*@truth* (reference)" in a
     assert "## Difficulty sweep" in a and "| @truth |" in a
-    assert "| *@oracle* | 0.875 | 0.875 | 0.875 | 0.875 |" in a          # the records' scores
+    assert "| *@state-majority* | 0.875 | 0.875 | 0.875 | 0.875 |" in a          # the records' scores
     shuffled = [rec for _, rec in reversed(load_records(quick_results / "results", variants=True))]
     assert render(shuffled) + "\n" == a                   # the order of the files plays no part
 

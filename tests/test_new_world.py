@@ -52,7 +52,7 @@ def test_a_registered_world_runs_end_to_end(dial_installed, tmp_path):
     assert spec.world == "dial" and spec.params["n_scales"] == 3
     assert main(["generate", "dial", "--seed", "0"]) == 0
     results = tmp_path / "results"
-    for method in ("@truth", "@oracle", "@chance", "@marginal", "spectral"):
+    for method in ("@truth", "@state-majority", "@chance", "@marginal", "spectral"):
         recs = evaluate(method, "dial", seeds=[0], tracks=["known-k"], results=results)
         assert [r["status"] for r in recs] == ["ok"], recs[0].get("error")
     got = {r["method"]["name"]: r["metrics"] for r in

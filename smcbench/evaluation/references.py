@@ -1,9 +1,10 @@
 """The evaluator's own reference rows: outputs computed here, scored like a method's.
 
 * ``@truth`` — the hidden truth in the output format;
-* ``@oracle`` — the best partition of the baselines' own discretisation, chosen with the truth
-  (each discrete state takes the majority truth label of its train steps): it shows how much
-  room a dataset leaves to a method built on that discretisation;
+* ``@state-majority`` — the best labelling of the baselines' discretisation by majority vote
+  with the truth (each discrete state takes the majority truth label of its train steps): what
+  labelling those states one by one can reach; not a bound (a method using time or context
+  can beat it);
 * ``@chance`` — uniformly random labels (and map) of the known number of contingencies;
 * ``@marginal`` — outputs that say nothing (one contingency), the prediction baseline.
 
@@ -18,9 +19,19 @@ import numpy as np
 from ..methods import MethodError
 from .instance import Instance
 
-REFERENCES = ("@truth", "@oracle", "@chance", "@marginal")
+REFERENCES = ("@truth", "@state-majority", "@chance", "@marginal")
+#: reference rows that were renamed, and their current names
+RENAMED = {"@oracle": "@state-majority"}
 #: the @chance row's stream, spawned from the evaluation seed
 CHANCE_STREAM = 0xC4A2CE
+
+
+def check_reference_name(name: str) -> None:
+    """Refuse a reference row's former name with a one-line :class:`MethodError` naming the row
+    that replaced it (``@oracle`` was not an upper bound, so it is no longer called one)."""
+    if name in RENAMED:
+        raise MethodError(f"reference {name!r} is now {RENAMED[name]!r} (the baselines' "
+                          f"discretisation labelled by majority vote with the truth; not a bound)")
 
 
 def reference_outputs(name: str, inst: Instance, seed: int) -> dict[str, Any]:
@@ -29,15 +40,16 @@ def reference_outputs(name: str, inst: Instance, seed: int) -> dict[str, Any]:
     n_train, n_test = len(inst.train), len(inst.test)
     if name == "@truth":
         out = world.truth_outputs(inst.train_truth.steps, inst.test_truth.steps, n_train, n_test)
-    elif name == "@oracle":
+    elif name == "@state-majority":
         from threadpoolctl import threadpool_limits
         with threadpool_limits(1):
-            out = world.oracle_outputs(inst.train, inst.test, inst.train_truth.steps, seed)
+            out = world.state_majority_outputs(inst.train, inst.test, inst.train_truth.steps, seed)
     elif name == "@chance":
         out = world.chance_outputs(np.random.default_rng([seed, CHANCE_STREAM]), n_train, n_test)
     elif name == "@marginal":
         out = world.structure_free_outputs(n_train, n_test)
     else:
+        check_reference_name(name)
         raise MethodError(f"unknown reference {name!r} (known: {', '.join(REFERENCES)})")
     out = dict(out)
     out["labels_train"] = np.asarray(out["labels_train"], np.int64)

@@ -26,7 +26,7 @@ from ..records import seal
 from ..spec import DatasetSpec, SpecError
 from .confinement import probe
 from .instance import Instance
-from .references import REFERENCES
+from .references import REFERENCES, check_reference_name
 from .run import conclude, failure_record, run_method_on, skeleton
 
 
@@ -113,6 +113,7 @@ def release_datasets() -> int:
 def method_code_hash(name: str) -> str:
     """The code hash a record of method ``name`` carries (a reference row: the scorer's); the
     method's files are read, never imported."""
+    check_reference_name(name)
     return scorer_hash() if name in REFERENCES else locate(name).code_sha256
 
 

@@ -240,11 +240,12 @@ class World:
             out["visual_field_map"] = rng.integers(-1, self.map_shape[1], self.map_shape)
         return out
 
-    def oracle_outputs(self, train, test, train_truth: Mapping[str, np.ndarray],
-                       seed: int) -> dict[str, np.ndarray]:  # pragma: no cover - abstract
-        """The ``@oracle`` row: the best partition of the baselines' discretisation, chosen with
-        the truth (each state takes the majority truth label of its train steps)."""
-        raise NotImplementedError(f"world {self.name!r} has no oracle")
+    def state_majority_outputs(self, train, test, train_truth: Mapping[str, np.ndarray],
+                               seed: int) -> dict[str, np.ndarray]:  # pragma: no cover - abstract
+        """The ``@state-majority`` row: the baselines' discretisation labelled by majority vote
+        with the truth (each state takes the majority truth label of its train steps).  It is
+        not a bound: a method may beat it by using what one state cannot show (time, context)."""
+        raise NotImplementedError(f"world {self.name!r} has no @state-majority row")
 
     def recovery_metrics(self, truth: np.ndarray, labels: np.ndarray) -> dict[str, Any]:
         """Metrics of contingency recovery beyond ARI/AMI on the scored steps (their truth and a

@@ -289,8 +289,8 @@ class Objects(World):
             np.asarray(outputs["labels_test"])[queries.step], np.zeros(len(queries), np.int64),
             answers, queries.n_outcomes, alpha, info)
 
-    def oracle_outputs(self, train, test, train_truth: Mapping[str, np.ndarray],
-                       seed: int) -> dict[str, np.ndarray]:
+    def state_majority_outputs(self, train, test, train_truth: Mapping[str, np.ndarray],
+                               seed: int) -> dict[str, np.ndarray]:
         """Majority truth label of each patch seen in the train split (matched exactly or, with
         a noisy sensor, to the nearest train reading within ``outcome_tolerance``)."""
         ref = train.sensor

@@ -345,8 +345,8 @@ class Retina(World):
         return dict(self.structure_free_outputs(n_train, n_test),
                     visual_field_map=self.visual_field_map())
 
-    def oracle_outputs(self, train, test, train_truth: Mapping[str, np.ndarray],
-                       seed: int) -> dict[str, np.ndarray]:
+    def state_majority_outputs(self, train, test, train_truth: Mapping[str, np.ndarray],
+                               seed: int) -> dict[str, np.ndarray]:
         """The analytic map: no discretisation to choose a partition of."""
         return self.truth_outputs(train_truth, {}, len(train), len(test))
 

@@ -31,7 +31,7 @@ class Wall(World):
     transition_label: ClassVar[str] = r"$P(X_q \mid X_p)$, transition probability (log scale)"
     #: motor-angle bins of the implied predictor's context
     context_bins: ClassVar[int] = 20
-    #: discrete states of the ``@oracle`` row (the paper's K)
+    #: discrete states of the ``@state-majority`` row (the paper's K)
     oracle_states: ClassVar[int] = 430
 
     theta_max: float = float(np.pi / 4)
@@ -178,8 +178,8 @@ class Wall(World):
             np.asarray(outputs["labels_test"])[queries.step], self.motor_context(queries.target),
             answers, queries.n_outcomes, alpha, info)
 
-    def oracle_outputs(self, train, test, train_truth: Mapping[str, np.ndarray],
-                       seed: int) -> dict[str, np.ndarray]:
+    def state_majority_outputs(self, train, test, train_truth: Mapping[str, np.ndarray],
+                               seed: int) -> dict[str, np.ndarray]:
         """Majority truth label of each k-means cell of (sensor, motor), K = 430 as the paper's."""
         from ..states import KMeansStates, sensorimotor_features
         model = KMeansStates(self.oracle_states, seed=seed).fit(

@@ -88,7 +88,7 @@ class Dial(World):
             self.outcome_bin(train.sensor), np.asarray(outputs["labels_test"])[queries.step],
             self.context(queries.target), answers, queries.n_outcomes, alpha, info)
 
-    def oracle_outputs(self, train, test, train_truth, seed):
+    def state_majority_outputs(self, train, test, train_truth, seed):
         states = [np.clip(((o.sensor[:, 0] + self.n_scales) * 8).astype(np.int64), 0, 16 * self.n_scales)
                   for o in (train, test)]
         return majority_outputs(*states, np.asarray(train_truth["scale"]), 16 * self.n_scales + 1)
