@@ -153,8 +153,9 @@ def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], s
                                 private=private_seed, hide=hide)
              for i, (spec, seed) in enumerate(instances) for group in groups]
     out: list[list[dict] | None] = [None] * len(tasks)
-    # resume: a record made by this code on this data with these overrides is kept (not for
-    # verification runs, whose seeds are fresh each time, nor for runs to be signed)
+    # resume: a record made by this code on this data and dataset version with these overrides
+    # is kept (not for verification runs, whose seeds are fresh each time, nor for runs to be
+    # signed)
     todo = list(range(len(tasks)))
     if results is not None and not (force or private_seed or key is not None):
         todo = []
@@ -164,7 +165,7 @@ def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], s
                 "method": {"name": mspec.name, "params": mspec.params, "label": mspec.label},
                 "dataset": {"name": spec.name, "private_seed": None},
                 "track": task["tracks"][0], "seed": seed})
-            if is_current(path, code, task["content_sha256"], spec.overrides):
+            if is_current(path, code, task["content_sha256"], spec.overrides, spec.version):
                 out[i] = [read_record(path)]
             else:
                 todo.append(i)

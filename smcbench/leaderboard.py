@@ -120,7 +120,8 @@ def load_records(results: Path, variants: bool = False,
         spec = specs[name]
         if str(d.get("version")) != spec.version:
             raise LeaderboardError(f"{path}: dataset {name!r} version {d.get('version')!r} "
-                                   f"differs from the current version {spec.version!r}")
+                                   f"differs from the spec's version {spec.version!r} (a stale "
+                                   f"record: rerun it)")
         if d.get("overrides") and not variants:
             raise LeaderboardError(f"{path}: record of a non-standard variant of {name!r} "
                                    f"(overrides {d['overrides']})")

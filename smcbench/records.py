@@ -180,10 +180,12 @@ def validate(rec: dict[str, Any], path: Path | str) -> dict[str, Any]:
 
 
 def is_current(path: Path, code_sha256: str, content_sha256: str,
-               overrides: dict[str, Any] | None = None) -> bool:
+               overrides: dict[str, Any] | None = None, version: str | None = None) -> bool:
     """A record at ``path`` exists, is intact and well-formed, succeeded, and was made by this
-    code on this data with these dataset overrides (a malformed record is recomputed, not a
-    traceback): what ``evaluate`` and ``reproduce`` keep instead of running again."""
+    code on this data with these dataset overrides, of this dataset ``version`` when given (a
+    malformed record is recomputed, not a traceback): what ``evaluate`` and ``reproduce`` keep
+    instead of running again.  A new version may keep the data and change how it is scored, so
+    a record of another version is stale even when its content hash matches."""
     if not Path(path).exists():
         return False
     try:
@@ -192,6 +194,7 @@ def is_current(path: Path, code_sha256: str, content_sha256: str,
         return False
     return (rec["status"] == "ok" and rec["method"]["code_sha256"] == code_sha256
             and rec["dataset"]["content_sha256"] == content_sha256
+            and (version is None or rec["dataset"]["version"] == version)
             and (overrides is None or (rec["dataset"].get("overrides") or {}) == overrides))
 
 

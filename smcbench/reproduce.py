@@ -138,7 +138,7 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
                              "track": track, "seed": seed}
                     path = record_path(results, probe)
                     if not force and is_current(path, codes[m.name], content[(spec.name, seed)],
-                                                spec.overrides):
+                                                spec.overrides, spec.version):
                         kept += 1
                     else:
                         tasks.append(Task(m, spec, seed, track))

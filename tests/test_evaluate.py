@@ -11,7 +11,7 @@ import pytest
 
 from smcbench.evaluate import evaluate
 from smcbench.evaluation import confinement
-from smcbench.records import RecordError, iter_records, read_record
+from smcbench.records import RecordError, iter_records, read_record, seal
 
 from conftest import ROOT, SMALL, run_cli, run_main
 
@@ -227,6 +227,28 @@ def test_every_option_of_every_command_has_help_text():
     missing = [f"{name} {opt.option_strings or opt.dest}" for name, p in sub.choices.items()
                for opt in p._actions if opt.help is None and opt.dest != "help"]
     assert not missing, missing
+
+
+def test_evaluate_recomputes_a_record_of_another_dataset_version(tmp_path):
+    """Same code, same content hash, but the record says another dataset version: stale, rerun."""
+    from conftest import SMALL
+    results = tmp_path / "results"
+    evaluate("@chance", "wall", seeds=[0], tracks=["known-k"], results=results,
+             overrides=SMALL["wall"])
+    (path, rec), = list(iter_records(results))
+    version = rec["dataset"]["version"]
+    rec["dataset"]["version"] = version + "-old"
+    path.write_text(json.dumps(seal(rec)))
+    again = evaluate("@chance", "wall", seeds=[0], tracks=["known-k"], results=results,
+                     overrides=SMALL["wall"])
+    assert again[0]["dataset"]["version"] == version
+    assert read_record(path)["dataset"]["version"] == version
+
+
+def test_evaluate_refuses_the_former_oracle_row_naming_its_new_name(capsys):
+    code, _, err = run_main(capsys, "evaluate", "--method", "@oracle", "--dataset", "wall")
+    assert code == 1 and err.count("\n") == 1
+    assert "reference '@oracle' is now '@state-majority'" in err and "not a bound" in err
 
 
 def test_evaluate_resumes_keeping_current_records(tmp_path, caplog):

@@ -138,6 +138,41 @@ def test_leaderboard_refuses_untrustworthy_records_naming_the_file(quick_results
     assert not (tmp_path / "lb.md").exists()
 
 
+def test_a_record_of_an_older_dataset_version_is_refused_and_not_kept(tmp_path, capsys):
+    """objects v2 keeps v1's data but scores it otherwise: a v1 record, even on identical content,
+    is stale. The leaderboard refuses it naming the dataset and both versions; ``evaluate`` and
+    ``reproduce`` do not keep it (:func:`is_current` with the spec's version)."""
+    from smcbench.records import is_current
+    spec = resolve("objects")
+    assert spec.version == "2"
+    results = tmp_path / "results"
+    old = synthetic_record("objects", "@truth", "known-k", 0, score=1.0)
+    old["dataset"]["version"] = "1"
+    path = write_record(results, seal(old))
+    with pytest.raises(LeaderboardError, match=r"dataset 'objects' version '1' differs from the "
+                                               r"spec's version '2'") as exc:
+        load_records(results, variants=True)
+    assert str(path) in str(exc.value)
+    code, _, err = run_main(capsys, "leaderboard", "--variants", "--results", str(results),
+                            "--out", str(tmp_path / "lb.md"))
+    assert code == 1 and "version '1' differs from the spec's version '2'" in err
+    assert err.count("\n") == 1 and not (tmp_path / "lb.md").exists()
+    code_hash, content = old["method"]["code_sha256"], old["dataset"]["content_sha256"]
+    overrides = old["dataset"]["overrides"]
+    assert is_current(path, code_hash, content, overrides)           # by code and data alone
+    assert not is_current(path, code_hash, content, overrides, spec.version)
+    assert is_current(path, code_hash, content, overrides, "1")
+
+
+def test_a_record_of_a_renamed_reference_row_is_refused(tmp_path):
+    results = tmp_path / "results"
+    path = write_record(results, synthetic_record("wall", "@oracle", "known-k", 0, score=0.9))
+    with pytest.raises(LeaderboardError, match="record of reference '@oracle', now "
+                                               "'@state-majority' \\(rerun it\\)") as exc:
+        load_records(results, variants=True)
+    assert str(path) in str(exc.value)
+
+
 def test_standard_leaderboard_refuses_quick_variants(quick_results):
     with pytest.raises(LeaderboardError, match="non-standard variant"):
         load_records(quick_results / "results")
