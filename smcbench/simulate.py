@@ -81,7 +81,8 @@ def _query_tables(qs) -> dict[str, dict[str, np.ndarray]]:
 def stream(spec: DatasetSpec, seed: int, sink: Sink, test_seed: int | None = None) -> None:
     """Run the world for both splits, passing each block to ``sink(split, topic, columns)``.
 
-    The test split's child streams draw the test rollout and the queries.  A split is simulated
+    The test split's child streams draw the test rollout and the queries (with the probe
+    episodes they are asked on, written after the test episodes).  A split is simulated
     block by block (:meth:`World.rollout_batches`) and only the columns its queries read are
     kept, so a long split never sits in memory whole.
     """
@@ -107,6 +108,12 @@ def stream(spec: DatasetSpec, seed: int, sink: Sink, test_seed: int | None = Non
     test = Rollout.concat(kept["test"])
     del kept
     qs = world.queries(setup, train, test, np.random.default_rng(query_ss))
+    if qs.probe is not None:            # the probe episodes close the test split
+        probe = {"/obs": {c: qs.probe.obs[c] for c in OBS_COLUMNS}, "/truth": qs.probe.truth}
+        if qs.probe.episode_truth:
+            probe["/truth/episodes"] = qs.probe.episode_truth
+        for topic, cols in probe.items():
+            sink("test", topic, cols)
     for topic, cols in _query_tables(qs).items():
         sink("test", topic, cols)
 

@@ -5,7 +5,10 @@
   (each discrete state takes the majority truth label of its train steps): it shows how much
   room a dataset leaves to a method built on that discretisation;
 * ``@chance`` — uniformly random labels (and map) of the known number of contingencies;
-* ``@marginal`` — outputs that say nothing (one contingency), the prediction baseline.
+* ``@marginal`` — outputs that say nothing (one contingency), the prediction baseline;
+* ``@simulator`` — the world's own predictive distribution of each query's outcome given the
+  hidden state (:meth:`World.simulator_log_proba`): the entropy floor of the prediction task,
+  so ``@marginal`` and ``@simulator`` bound every method's bits gained.
 
 Each world says what these are in its own terms (:class:`smcbench.worlds.base.World`).
 """
@@ -18,7 +21,7 @@ import numpy as np
 from ..methods import MethodError
 from .instance import Instance
 
-REFERENCES = ("@truth", "@oracle", "@chance", "@marginal")
+REFERENCES = ("@truth", "@oracle", "@chance", "@marginal", "@simulator")
 #: the @chance row's stream, spawned from the evaluation seed
 CHANCE_STREAM = 0xC4A2CE
 
@@ -37,6 +40,13 @@ def reference_outputs(name: str, inst: Instance, seed: int) -> dict[str, Any]:
         out = world.chance_outputs(np.random.default_rng([seed, CHANCE_STREAM]), n_train, n_test)
     elif name == "@marginal":
         out = world.structure_free_outputs(n_train, n_test)
+    elif name == "@simulator":
+        lp = world.simulator_log_proba(inst.test_truth.setup, inst.queries, inst.view[1],
+                                       inst.test_truth)
+        if lp is None:
+            raise MethodError(f"world {world.name!r} gives no simulator predictive distribution")
+        out = dict(world.structure_free_outputs(n_train, n_test), log_proba=np.asarray(lp),
+                   predictor="the world's simulator")
     else:
         raise MethodError(f"unknown reference {name!r} (known: {', '.join(REFERENCES)})")
     out = dict(out)

@@ -53,8 +53,9 @@ def _score(inst: Instance, outputs: Mapping[str, Any], alpha: float | str) -> di
     m.update(world.extra_metrics(train, test, queries, outputs))
     marginal_ll, marginal_alpha = inst.marginal(alpha)
     if "log_proba" in outputs:
+        # a method's own answers, or a reference row's given distribution (``@simulator``)
         lp = np.asarray(outputs["log_proba"])[np.arange(len(queries)), inst.answers]
-        m["predictor"] = "method"
+        m["predictor"] = str(outputs.get("predictor", "method"))
     else:
         info: dict = {}
         lp = world.implied_log_proba(train, test, outputs, queries, inst.answers, alpha, info)

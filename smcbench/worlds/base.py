@@ -8,8 +8,9 @@ seeded steps, each a pure function of its inputs:
 2. ``rollout(setup, split, rng)`` simulates all episodes of one split, vectorised;
    ``rollout_batches`` yields the same split as consecutive blocks of whole episodes, so a
    long split streams to disk in bounded memory (its concatenation is ``rollout``);
-3. ``queries(setup, train, test, rng)`` draws counterfactual prediction queries on the test
-   split and answers them with the simulator (inputs are observable, answers are truth).
+3. ``queries(setup, train, test, rng)`` draws counterfactual prediction queries and answers
+   them with the simulator (inputs are observable, answers are truth); the queries are asked
+   on probe episodes it simulates and appends to the test split (:class:`QuerySet`).
 
 A world also owns everything about it that the evaluator, the leaderboard and the figures need
 (the second half of :class:`World`): which truth labels are scored and which steps are excluded,
@@ -72,10 +73,19 @@ class QuerySet:
     specific question (a target motor state, a displacement, a saccade and field); any other
     input describes the outcome alphabet (sensor bin edges, known patches, a codebook).
     ``answers["outcome"]`` is the true outcome index per query.
+
+    No query's answer may be recoverable from the observations a method is given.  So queries
+    are asked on *probe episodes*: short extra episodes drawn from the query stream (``probe``)
+    and appended to the test split after its own episodes (episode ids continuing theirs), in
+    which the queried destination is never visited (and, where a probe shows a fresh scene, is
+    visited nowhere else either).  A query's step is the probe step the method labels; what it
+    predicts the destination's outcome from is the contingency it recognises in the probe.
     """
 
     inputs: dict[str, np.ndarray]
     answers: dict[str, np.ndarray]
+    #: the probe episodes, appended to the test split (None: the queries ask about test steps)
+    probe: Rollout | None = None
 
 
 @dataclass(frozen=True)
@@ -120,7 +130,21 @@ class World:
 
     def queries(self, setup: Mapping[str, np.ndarray], train: Rollout, test: Rollout,
                 rng: np.random.Generator) -> QuerySet:  # pragma: no cover - abstract
+        """Counterfactual queries and their probe episodes (see :class:`QuerySet`); ``step``
+        counts the test split's steps first, then the probe's."""
         raise NotImplementedError
+
+    def simulator_log_proba(self, setup_truth: Mapping[str, np.ndarray], queries, test,
+                            test_truth) -> np.ndarray | None:
+        """The world's own predictive distribution of each query's outcome given the hidden
+        state, ``(n_queries, n_outcomes)`` log-probabilities (the ``@simulator`` row, the
+        entropy floor of the prediction task); None if the world cannot say.
+
+        ``queries`` are the :class:`~smcbench.observations.Queries`, ``test`` the test split's
+        observations (the evaluator's view) and ``test_truth`` its
+        :class:`~smcbench.observations.Truth`.
+        """
+        return None
 
     def static_truth(self) -> dict[str, np.ndarray]:
         """Hidden structure that is the same for every step (default: none)."""

@@ -9,7 +9,7 @@ subgraph of such transitions that stays consistent from scene to scene.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, ClassVar, Mapping
 
 import numpy as np
@@ -17,7 +17,10 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 from ..predictor import implied_log_proba
 from .base import QuerySet, Rollout, ScoredSteps, World, majority_outputs
-from .policies import LocalWalk, Tour
+from .policies import LocalWalk, Tour, fold
+
+#: the probability mass the noiseless simulator leaves to all outcomes together (never log 0)
+SIMULATOR_FLOOR = 1e-9
 
 
 @dataclass(frozen=True)
@@ -34,6 +37,8 @@ class Objects(World):
         "p_background": 0.3, "n_queries": 1000}
     transition_label: ClassVar[str] = ("recurrence frequency of transition $p \\to q$ over "
                                        "scenes (log scale)")
+    #: queries asked on each probe scene (see :meth:`queries`)
+    queries_per_probe: ClassVar[int] = 100
 
     grid: int = 64
     n_objects: int = 3
@@ -46,7 +51,7 @@ class Objects(World):
     #: fraction of positions visited in a test scene; queries ask about the unvisited ones
     test_coverage: float = 0.5
     n_queries: int = 10_000
-    query_max_step: int = 3
+    query_max_step: int = 6
     #: a train patch enters the outcome alphabet if it recurs in this fraction of train scenes
     vocabulary_min_scenes: float = 0.5
     #: the largest displacement of one motor command; 0 = jump anywhere (visit every position)
@@ -69,7 +74,7 @@ class Objects(World):
             ("test_scenes", self.test_scenes >= 1),
             ("test_coverage", 0 < self.test_coverage < 1),
             ("n_queries", self.n_queries >= 1),
-            ("query_max_step", self.query_max_step >= 1),
+            ("query_max_step", self.query_max_step >= self.sensor_size),
             ("vocabulary_min_scenes", 0 < self.vocabulary_min_scenes <= 1),
             ("max_step", 0 <= self.max_step < self.grid),
             ("noise_sd", self.noise_sd >= 0),
@@ -148,7 +153,13 @@ class Objects(World):
             order = LocalWalk(self.max_step).trajectory(n_scenes, n_steps, self.side, rng)
         else:
             order = Tour().trajectory(n_scenes, n_pos, rng)[:, :n_steps]
-        n_per = order.shape[1]
+        return self.observe(scene, order, 0, rng)
+
+    def observe(self, scene: Mapping[str, np.ndarray], order: np.ndarray, first: int,
+                rng: np.random.Generator) -> Rollout:
+        """The rollout of scenes visited at positions ``order`` (n_scenes, n_steps), episode
+        ids from ``first``."""
+        n_scenes, n_per = order.shape
         rows = np.arange(n_scenes)[:, None]
         clean = self.patches(scene["values"])[rows, order].reshape(-1, self.sensor_size ** 2)
         sensor = clean
@@ -161,7 +172,7 @@ class Objects(World):
         pure = (elements == elements[:, :1]).all(axis=1)
         obs = {
             "t": np.tile(np.arange(n_per, dtype=np.int64), n_scenes),
-            "episode": np.repeat(np.arange(n_scenes, dtype=np.int64), n_per),
+            "episode": np.repeat(np.arange(first, first + n_scenes, dtype=np.int64), n_per),
             "motor": xy.reshape(-1, 2),
             "command": command.reshape(-1, 2),
             "sensor": sensor,
@@ -201,39 +212,89 @@ class Objects(World):
 
     def queries(self, setup: Mapping[str, np.ndarray], train: Rollout, test: Rollout,
                 rng: np.random.Generator) -> QuerySet:
-        """"What will I sense after moving by dM?" towards positions the test scene never visited.
+        """"What will I sense after moving by dM?", asked on probe scenes, towards elements the
+        scene never showed.
 
-        The outcome is the index of the patch in the train vocabulary, or ``len(vocabulary)``
-        ("novel").  Destinations are unvisited, so no test observation holds the answer.
+        A probe scene places the objects anew on a fresh background (a scene no other episode
+        shows) and is explored only on one side of a random cut (a half-plane of positions,
+        ``test_coverage`` of them visited).  A query starts from a visited step and moves by
+        ``dM`` (``sensor_size`` to ``query_max_step`` elements along the larger axis) onto a
+        patch none of whose elements the scene showed: nothing observed holds the answer.  The
+        outcome is the index of the patch in the train vocabulary, or ``len(vocabulary)``
+        ("novel").
         """
         vocab = self.vocabulary(train)
-        n_scenes = self.test_scenes
-        n_pos, side = self.side * self.side, self.side
-        values = test.episode_truth["grid"].reshape(n_scenes, self.grid, self.grid)
-        visited = np.zeros((n_scenes, n_pos), dtype=bool)
-        pos_idx = (test.obs["motor"][:, 1] * side + test.obs["motor"][:, 0]).astype(np.int64)
-        visited[test.obs["episode"], pos_idx] = True
-        n_try = 32
-        step = rng.integers(0, test.n_steps, (self.n_queries, n_try))
-        m = self.query_max_step
-        delta = rng.integers(-m, m + 1, (self.n_queries, n_try, 2))
-        dest = test.obs["motor"][step].astype(np.int64) + delta
-        inside = np.all((dest >= 0) & (dest < side), axis=2) & np.any(delta != 0, axis=2)
-        dest_idx = np.clip(dest[..., 1], 0, side - 1) * side + np.clip(dest[..., 0], 0, side - 1)
-        ep = test.obs["episode"][step]
-        ok = inside & ~visited[ep, dest_idx]
+        per = self.queries_per_probe
+        n_probe = -(-self.n_queries // per)
+        first = int(test.obs["episode"].max()) + 1
+        probe, values, seen, near = self.probe_scenes(setup, first, n_probe, rng)
+        probe.episode_truth["background"] += int(test.episode_truth["background"].max()) + 1
+        probe.truth["background"] += int(test.episode_truth["background"].max()) + 1
+        side, k = self.side, self.sensor_size
+        motor = probe.obs["motor"].astype(np.int64)
+        local_ep = probe.obs["episode"] - first
+        # unseen[e, y, x]: no element of the patch with corner (x, y) was shown in scene e
+        shown = sliding_window_view(seen, (k, k), axis=(1, 2)).any(axis=(3, 4))
+        n_try, lo, hi = 32, self.sensor_size, self.query_max_step
+        start = rng.choice(np.nonzero(near)[0], (n_probe * per, n_try))
+        delta = rng.integers(-hi, hi + 1, (n_probe * per, n_try, 2))
+        dest = motor[start] + delta
+        inside = np.all((dest >= 0) & (dest < side), axis=2)
+        size = np.abs(delta).max(axis=2)
+        dx, dy = np.clip(dest[..., 0], 0, side - 1), np.clip(dest[..., 1], 0, side - 1)
+        ok = inside & (size >= lo) & ~shown[local_ep[start], dy, dx]
         has = ok.any(axis=1)
         pick = np.argmax(ok, axis=1)
-        rows = np.nonzero(has)[0]
-        step, delta = step[rows, pick[rows]], delta[rows, pick[rows]]
-        ep, dest_idx = ep[rows, pick[rows]], dest_idx[rows, pick[rows]]
+        rows = np.nonzero(has)[0][: self.n_queries]
+        step, delta = start[rows, pick[rows]], delta[rows, pick[rows]]
         order = np.argsort(step, kind="stable")
-        step, delta, ep, dest_idx = step[order], delta[order], ep[order], dest_idx[order]
-        outcome_patch = self.patches(values)[ep, dest_idx]
-        outcome = _lookup(vocab, outcome_patch)
-        inputs = {"step": step.astype(np.int64), "target": delta.astype(np.float64),
-                  "outcomes": vocab}
-        return QuerySet(inputs=inputs, answers={"outcome": outcome})
+        step, delta = step[order], delta[order]
+        ep = local_ep[step]
+        at = motor[step] + delta
+        outcome_patch = self.patches(values)[ep, at[:, 1] * side + at[:, 0]]
+        assert not shown[ep, at[:, 1], at[:, 0]].any()
+        inputs = {"step": (test.n_steps + step).astype(np.int64),
+                  "target": delta.astype(np.float64), "outcomes": vocab}
+        return QuerySet(inputs=inputs, answers={"outcome": _lookup(vocab, outcome_patch)},
+                        probe=probe)
+
+    def probe_scenes(self, setup: Mapping[str, np.ndarray], first: int, n_probe: int,
+                     rng: np.random.Generator
+                     ) -> tuple[Rollout, np.ndarray, np.ndarray, np.ndarray]:
+        """Probe scenes (ids from ``first``): their rollout, element values (S, grid, grid),
+        which elements the visits showed (S, grid, grid), and which steps lie within a query's
+        reach of the cut.
+
+        Each scene has its own fresh background and fresh object positions; its visits are a
+        random ``test_coverage`` of the positions on one side of a random cut (the motor jumps
+        among them, or walks with ``max_step`` folded into that side).
+        """
+        side, k = self.side, self.sensor_size
+        fresh = dict(setup, background=rng.random((self.grid, self.grid)).astype(np.float32))
+        scene = replace(self, p_background=1.0).scenes(fresh, n_probe, rng)
+        # the cut: axis 0 (x) or 1 (y), keep the side below (flip) or above it
+        axis = rng.integers(0, 2, n_probe)
+        flip = rng.random(n_probe) < 0.5
+        cut = rng.integers(side // 4, side - side // 4, n_probe)      # positions kept: < cut
+        n_steps = max(2, int(round(self.test_coverage * (side // 4) * side)))
+        if self.max_step > 0:
+            along = LocalWalk(self.max_step).trajectory(n_probe, n_steps, side, rng)
+            a, b = along % side, along // side
+            a = fold(a, 0, cut[:, None] - 1).astype(np.int64)
+        else:
+            a = (rng.random((n_probe, n_steps)) * cut[:, None]).astype(np.int64)
+            b = rng.integers(0, side, (n_probe, n_steps))
+        a = np.where(flip[:, None], side - 1 - a, a)
+        x, y = np.where(axis[:, None] == 0, a, b), np.where(axis[:, None] == 0, b, a)
+        probe = self.observe(scene, y * side + x, first, rng)
+        seen = np.zeros((n_probe, self.grid, self.grid), bool)
+        e = np.repeat(np.arange(n_probe), n_steps)
+        for i in range(k):                                   # the sensor's k x k elements
+            for j in range(k):
+                seen[e, y.ravel() + i, x.ravel() + j] = True
+        near = (np.where(flip[:, None], side - 1 - a, a) >= cut[:, None] + k - 1
+                - self.query_max_step).ravel()
+        return probe, scene["values"], seen, near
 
     def description(self) -> dict[str, Any]:
         return {
@@ -263,16 +324,41 @@ class Objects(World):
     def implied_log_proba(self, train, test, outputs: Mapping[str, np.ndarray], queries,
                           answers: np.ndarray, alpha: float | str,
                           info: dict | None = None) -> np.ndarray:
-        """"What after moving by dM from here?" from where the observed small train moves (no
-        larger than the queries') from the same contingency led: onto its patches, or off it."""
+        """"What after moving by dM from here?" from where the same move, observed on train
+        from the same contingency, led: onto its patches, or off it (context: the move; a move
+        seen rarely backs off to the contingency's own outcome distribution)."""
         i, j = train.transitions()
-        small = np.abs(train.command[j]).max(axis=1) <= self.query_max_step
-        i, j = i[small], j[small]
+        size = np.abs(train.command[j]).max(axis=1)
+        keep = (size >= self.sensor_size) & (size <= self.query_max_step)
+        i, j = i[keep], j[keep]
         return implied_log_proba(
-            np.asarray(outputs["labels_train"])[i], np.zeros(len(i), np.int64),
+            np.asarray(outputs["labels_train"])[i], self.move_context(train.command[j]),
             outcome_index(queries.alphabet["outcomes"], train.sensor[j], self.outcome_tolerance),
-            np.asarray(outputs["labels_test"])[queries.step], np.zeros(len(queries), np.int64),
-            answers, queries.n_outcomes, alpha, info)
+            np.asarray(outputs["labels_test"])[queries.step], self.move_context(queries.target),
+            answers, queries.n_outcomes, alpha, info, backoff=True)
+
+    def move_context(self, move: np.ndarray) -> np.ndarray:
+        """The implied predictor's context of a displacement (dx, dy) with both components in
+        [-query_max_step, query_max_step]: its index in that square."""
+        m = self.query_max_step
+        d = np.asarray(move).reshape(-1, 2).astype(np.int64) + m
+        return d[:, 0] * (2 * m + 1) + d[:, 1]
+
+    def simulator_log_proba(self, setup_truth: Mapping[str, np.ndarray], queries, test,
+                            test_truth) -> np.ndarray:
+        """The patch at each destination of its scene, exactly (the outcome is the noiseless
+        patch, so the simulator is a point mass, floored at :data:`SIMULATOR_FLOOR`)."""
+        grid = np.asarray(test_truth.episodes["grid"]).reshape(-1, self.grid, self.grid)
+        first = int(np.asarray(test.episode).min())
+        ep = np.asarray(test.episode)[queries.step] - first
+        at = (test.motor[queries.step] + queries.target).astype(np.int64)
+        patch = self.patches(grid[np.unique(ep)])        # only the probed scenes
+        local = np.searchsorted(np.unique(ep), ep)
+        outcome = _lookup(queries.alphabet["outcomes"], patch[local, at[:, 1] * self.side + at[:, 0]])
+        n_out = queries.n_outcomes
+        lp = np.full((len(outcome), n_out), np.log(SIMULATOR_FLOOR / n_out))
+        lp[np.arange(len(outcome)), outcome] = np.log(1.0 - SIMULATOR_FLOOR + SIMULATOR_FLOOR / n_out)
+        return lp
 
     def oracle_outputs(self, train, test, train_truth: Mapping[str, np.ndarray],
                        seed: int) -> dict[str, np.ndarray]:

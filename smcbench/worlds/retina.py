@@ -7,7 +7,7 @@ what another field saw before: that analytic *visual-field map* is the structure
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, ClassVar, Mapping
 
 import numpy as np
@@ -20,6 +20,8 @@ from .policies import Saccades
 #: The 8 saccade directions (dx, dy), image coordinates (y grows downwards): N, NE, E, SE, S, SW, W, NW.
 DIRECTIONS = np.array([(0, -1), (1, -1), (1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1)])
 SACCADE_NAMES = ("N", "NE", "E", "SE", "S", "SW", "W", "NW")
+#: the probability mass the noiseless simulator leaves to all outcomes together (never log 0)
+SIMULATOR_FLOOR = 1e-9
 
 
 @dataclass(frozen=True)
@@ -223,36 +225,59 @@ class Retina(World):
 
     def queries(self, setup: Mapping[str, np.ndarray], train: Rollout, test: Rollout,
                 rng: np.random.Generator) -> QuerySet:
-        """"After saccade q, what code will field b hold?", for saccades the agent did not make."""
-        code_rng, q_rng = rng.spawn(2)
+        """"After saccade q, what code will field b hold?", asked on probe scenes seen once.
+
+        A probe is a fresh scene (no other episode shows it) observed for a single step: one
+        image.  Its queries are every saccade that keeps the camera inside, for every field.
+        The camera never stands at a query's destination, so only what the visual-field map
+        carries over from the one image can be known of the answer.
+        """
+        code_rng, probe_rng = rng.spawn(2)
         codebook = self.codebook(train, code_rng, setup)
-        n_q, n_try = self.n_queries, 16
-        step = q_rng.integers(0, test.n_steps, n_q)
-        target_field = q_rng.integers(0, self.n_fields, n_q)
-        sacc = q_rng.integers(0, len(self.commands), (n_q, n_try))
-        xy = test.obs["motor"][step].astype(np.int64)
+        n_sacc, n_f = len(self.commands), self.n_fields
+        n_probe = -(-self.n_queries // (n_sacc * n_f // 2))     # >= half the saccades are valid
+        probe = self.probe_scenes(setup, int(test.obs["episode"].max()) + 1, n_probe, probe_rng)
         high = self.scene_size - self.camera
-        dest = xy[:, None, :] + self.commands[sacc]
-        ok = np.all((dest >= 0) & (dest <= high), axis=2)
-        # exclude the saccade actually made next, whose outcome is in the observations
-        nxt = np.minimum(step + 1, test.n_steps - 1)
-        made = np.where(test.obs["episode"][nxt] == test.obs["episode"][step],
-                        test.truth["saccade"][nxt], -1)
-        ok &= sacc != made[:, None]
-        keep = ok.any(axis=1)
-        pick = np.argmax(ok, axis=1)
-        rows = np.nonzero(keep)[0]
-        step, target_field, sacc = step[rows], target_field[rows], sacc[rows, pick[rows]]
-        order = np.lexsort((target_field, sacc, step))
-        step, target_field, sacc = step[order], target_field[order], sacc[order]
-        images = test.episode_truth["image"].reshape(-1, self.scene_size, self.scene_size)
-        after = self.view(images, test.obs["episode"][step], test.obs["motor"][step].astype(np.int64)
-                          + self.commands[sacc])
-        content = after[np.arange(len(step))[:, None], self.field_pixels()[target_field]]
-        inputs = {"step": step.astype(np.int64),
+        xy = probe.obs["motor"].astype(np.int64)
+        dest = xy[:, None, :] + self.commands[None, :, :]                      # (P, Q, 2)
+        valid = np.all((dest >= 0) & (dest <= high), axis=2)
+        p_idx, sacc = np.nonzero(valid)                                        # probe-major
+        p_idx, sacc = np.repeat(p_idx, n_f), np.repeat(sacc, n_f)
+        target_field = np.tile(np.arange(n_f), len(p_idx) // n_f)
+        p_idx, sacc, target_field = (a[: self.n_queries] for a in (p_idx, sacc, target_field))
+        images = probe.episode_truth["image"].reshape(-1, self.scene_size, self.scene_size)
+        after = self.view(images, p_idx, xy[p_idx] + self.commands[sacc])
+        content = after[np.arange(len(p_idx))[:, None], self.field_pixels()[target_field]]
+        inputs = {"step": (test.n_steps + p_idx).astype(np.int64),
                   "target": np.column_stack([sacc, target_field]).astype(np.float64),
                   "codebook": codebook}
-        return QuerySet(inputs=inputs, answers={"outcome": self.encode(codebook, content)})
+        return QuerySet(inputs=inputs, answers={"outcome": self.encode(codebook, content)},
+                        probe=probe)
+
+    def probe_scenes(self, setup: Mapping[str, np.ndarray], first: int, n_probe: int,
+                     rng: np.random.Generator) -> Rollout:
+        """``n_probe`` fresh scenes of one step each (episode and scene ids from ``first``)."""
+        roll = replace(self, saccades_per_scene=0, test_scenes=n_probe).rollout(setup, "test", rng)
+        roll.obs["episode"] += first
+        roll.truth["scene"] += first
+        return roll
+
+    def simulator_log_proba(self, setup_truth: Mapping[str, np.ndarray], queries, test,
+                            test_truth) -> np.ndarray:
+        """The code of each queried field's true content after the saccade (scenes are
+        noiseless images: a point mass, floored at :data:`SIMULATOR_FLOOR`)."""
+        images = np.asarray(test_truth.episodes["image"]).reshape(-1, self.scene_size,
+                                                                   self.scene_size)
+        sacc = queries.target[:, 0].astype(np.int64)
+        field = queries.target[:, 1].astype(np.int64)
+        ep = np.asarray(test.episode)[queries.step] - int(np.asarray(test.episode).min())
+        after = self.view(images, ep, test.motor[queries.step].astype(np.int64) + self.commands[sacc])
+        code = self.encode(queries.alphabet["codebook"],
+                           after[np.arange(len(sacc))[:, None], self.field_pixels()[field]])
+        k = self.n_codes
+        lp = np.full((len(code), k), np.log(SIMULATOR_FLOOR / k))
+        lp[np.arange(len(code)), code] = np.log(1.0 - SIMULATOR_FLOOR + SIMULATOR_FLOOR / k)
+        return lp
 
     def description(self) -> dict[str, Any]:
         return {

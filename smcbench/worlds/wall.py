@@ -16,6 +16,10 @@ from ..predictor import implied_log_proba
 from .base import QuerySet, Rollout, World, majority_outputs
 from .policies import Babbling
 
+#: the probability mass a noise-free simulator leaves to every outcome bin together, so that its
+#: predictive distribution never says log 0
+SIMULATOR_FLOOR = 1e-9
+
 
 @dataclass(frozen=True)
 class Wall(World):
@@ -23,7 +27,7 @@ class Wall(World):
 
     name: ClassVar[str] = "wall"
     truth_label: ClassVar[str] = "wall"
-    query_needs: ClassVar[dict[str, tuple[str, ...]] | None] = {"test": ("truth.wall",)}
+    query_needs: ClassVar[dict[str, tuple[str, ...]] | None] = {"test": ("obs.episode",)}
     size_unit: ClassVar[str] = "steps"
     quick_overrides: ClassVar[dict[str, Any]] = {
         "train_steps": 24000, "test_steps": 8000, "episode_steps": 4000, "n_queries": 2000,
@@ -33,6 +37,15 @@ class Wall(World):
     context_bins: ClassVar[int] = 20
     #: discrete states of the ``@oracle`` row (the paper's K)
     oracle_states: ClassVar[int] = 430
+    #: the query design: probe episodes of ``probe_steps`` steps, the wall fixed and the motor
+    #: babbling inside a window of ``probe_window`` rad; ``queries_per_probe`` targets, each at
+    #: least ``probe_margin`` rad outside the window, asked at the probe's last step
+    probe_steps: ClassVar[int] = 20
+    probe_window: ClassVar[float] = 0.2
+    probe_margin: ClassVar[float] = 0.3
+    queries_per_probe: ClassVar[int] = 10
+    #: step lags of the counterfactual train pairs that choose the implied predictor's alpha
+    pair_lags: ClassVar[tuple[int, ...]] = (-20, -10, -5, 5, 10, 20)
 
     theta_max: float = float(np.pi / 4)
     s_max: float = 3.8
@@ -64,6 +77,7 @@ class Wall(World):
              and self.test_steps % self.episode_steps == 0),
             ("n_queries", self.n_queries >= 1),
             ("n_outcome_bins", self.n_outcome_bins >= 2),
+            ("theta_max", 2 * self.theta_max > self.probe_window + 2 * self.probe_margin),
         ]
         for key, ok in checks:
             if not ok:
@@ -78,6 +92,22 @@ class Wall(World):
     def sense(self, theta: np.ndarray, wall: np.ndarray) -> np.ndarray:
         """Distance read along the ray: ``min(d / cos(theta), s_max)``."""
         return np.minimum(self.distances[wall] / np.cos(theta), self.s_max)
+
+    def reading(self, setup: Mapping[str, np.ndarray], theta: np.ndarray, wall: np.ndarray,
+                rng: np.random.Generator | None = None) -> np.ndarray:
+        """What the sensor reads at ``theta`` facing ``wall`` in this instance (``setup``), with
+        the sensor's noise drawn from ``rng`` (none when ``rng`` is None): the one entry point
+        of the queries and the probe episodes into the physics."""
+        return self.sense(theta, wall)
+
+    def reading_log_proba(self, setup: Mapping[str, np.ndarray], theta: np.ndarray,
+                          wall: np.ndarray) -> np.ndarray:
+        """log P(outcome bin | theta, wall), (n, n_outcome_bins): the sensor's own predictive
+        distribution.  The flat wall reads without noise: a point mass on the true bin, floored
+        at :data:`SIMULATOR_FLOOR` so that no outcome has log 0."""
+        p = np.zeros((len(theta), self.n_outcome_bins))
+        p[np.arange(len(theta)), self.outcome_bin(self.sense(theta, wall))] = 1.0
+        return np.log((1.0 - SIMULATOR_FLOOR) * p + SIMULATOR_FLOOR / self.n_outcome_bins)
 
     def outcome_edges(self) -> np.ndarray:
         """Edges of the fixed sensor bins of the prediction task; the last bin is saturation."""
@@ -135,14 +165,55 @@ class Wall(World):
 
     def queries(self, setup: Mapping[str, np.ndarray], train: Rollout, test: Rollout,
                 rng: np.random.Generator) -> QuerySet:
-        """"What will I sense if I turn to theta*?", from random test steps, theta* uniform."""
-        walls = test.truth["wall"]
-        step = np.sort(rng.integers(0, len(walls), self.n_queries))
-        target = rng.uniform(-self.theta_max, self.theta_max, self.n_queries)
-        reading = self.sense(target, walls[step])
+        """"What will I sense if I turn to theta*?", asked at the last step of probe episodes.
+
+        A probe episode holds one wall for ``probe_steps`` steps while the motor babbles inside
+        a random window of ``probe_window`` rad; each of its ``queries_per_probe`` targets is
+        drawn uniformly from the angles at least ``probe_margin`` rad outside the window.  The
+        probe never reads near theta*, so the answer lies only on other episodes' readings of
+        the same wall: reaching it takes knowing which contingency the probe is in.
+        """
+        per = self.queries_per_probe
+        n_probe = -(-self.n_queries // per)
+        probe, wall, low = self.probe_episodes(setup, int(test.obs["episode"].max()) + 1,
+                                               n_probe, rng)
+        target = self.outside_window(low, rng.random((n_probe, per))).ravel()[: self.n_queries]
+        who = np.repeat(np.arange(n_probe), per)[: self.n_queries]
+        step = len(test.obs["episode"]) + (who + 1) * self.probe_steps - 1
+        reading = self.reading(setup, target, wall[who], rng)
         inputs = {"step": step.astype(np.int64), "target": target[:, None],
                   "outcome_edges": self.outcome_edges()}
-        return QuerySet(inputs=inputs, answers={"outcome": self.outcome_bin(reading)})
+        return QuerySet(inputs=inputs, answers={"outcome": self.outcome_bin(reading)}, probe=probe)
+
+    def probe_episodes(self, setup: Mapping[str, np.ndarray], first: int, n_probe: int,
+                       rng: np.random.Generator) -> tuple[Rollout, np.ndarray, np.ndarray]:
+        """``n_probe`` probe episodes (ids from ``first``), their walls and window starts."""
+        n, w = self.probe_steps, self.probe_window
+        wall = rng.integers(0, self.n_walls, n_probe)
+        low = rng.uniform(-self.theta_max, self.theta_max - w, n_probe)
+        offset = Babbling(p_move=self.p_motor, step_sd=self.step_sd).trajectory(
+            n_probe, n, 0.0, w, rng)
+        theta = (low[:, None] + offset).ravel()
+        walls = np.repeat(wall, n)
+        obs = {
+            "t": np.tile(np.arange(n, dtype=np.int64), n_probe),
+            "episode": np.repeat(np.arange(first, first + n_probe, dtype=np.int64), n),
+            "motor": theta[:, None],
+            "command": np.diff(theta.reshape(n_probe, n), axis=1, prepend=theta[::n, None]
+                               ).reshape(-1, 1),
+            "sensor": self.reading(setup, theta, walls, rng)[:, None],
+        }
+        return Rollout(obs=obs, truth={"wall": walls.astype(np.int64)}), wall, low
+
+    def outside_window(self, low: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Angles uniform (``u`` in [0, 1), one row per window) over the motor range at least
+        ``probe_margin`` outside each window ``[low, low + probe_window]``."""
+        m, t = self.probe_margin, self.theta_max
+        left = np.maximum(0.0, low - m + t)                       # length of [-t, low - m]
+        right = np.maximum(0.0, t - (low + self.probe_window + m))
+        x = u * (left + right)[:, None]
+        return np.where(x < left[:, None], -t + x,
+                        (low + self.probe_window + m)[:, None] + x - left[:, None])
 
     # -- description ---------------------------------------------------------------------------
     def description(self) -> dict[str, Any]:
@@ -171,12 +242,36 @@ class Wall(World):
                           answers: np.ndarray, alpha: float | str,
                           info: dict | None = None) -> np.ndarray:
         """"What will I read at theta*?" from the readings seen near theta* in the contingency
-        of the query's step (train samples: every train step)."""
+        of the query's step (train samples: every train step).  Alpha is chosen on
+        counterfactual train pairs built like the queries (:meth:`counterfactual_pairs`)."""
+        motor = train.motor.reshape(-1)
         return implied_log_proba(
-            np.asarray(outputs["labels_train"]), self.motor_context(train.motor),
+            np.asarray(outputs["labels_train"]), self.motor_context(motor),
             self.outcome_bin(train.sensor.reshape(-1)),
             np.asarray(outputs["labels_test"])[queries.step], self.motor_context(queries.target),
-            answers, queries.n_outcomes, alpha, info)
+            answers, queries.n_outcomes, alpha, info,
+            pairs=self.counterfactual_pairs(train.episode, motor))
+
+    def counterfactual_pairs(self, episode: np.ndarray, motor: np.ndarray
+                             ) -> tuple[np.ndarray, np.ndarray]:
+        """Train queries like the test ones: (source, dest) steps of one episode ``pair_lags``
+        apart whose angles differ by at least ``probe_margin`` ("from here, what at dest's
+        angle?"; the wall rarely moves within a lag)."""
+        n = len(episode)
+        idx = np.arange(n)
+        source = np.concatenate([idx] * len(self.pair_lags))
+        dest = np.concatenate([idx + lag for lag in self.pair_lags])
+        ok = (dest >= 0) & (dest < n)
+        source, dest = source[ok], dest[ok]
+        ok = (episode[source] == episode[dest]) & (np.abs(motor[source] - motor[dest])
+                                                   >= self.probe_margin)
+        return source[ok], dest[ok]
+
+    def simulator_log_proba(self, setup_truth: Mapping[str, np.ndarray], queries, test,
+                            test_truth) -> np.ndarray:
+        """The sensor's distribution at each target, facing the wall of the query's step."""
+        wall = np.asarray(test_truth.steps["wall"])[queries.step]
+        return self.reading_log_proba(setup_truth, queries.target.reshape(-1), wall)
 
     def oracle_outputs(self, train, test, train_truth: Mapping[str, np.ndarray],
                        seed: int) -> dict[str, np.ndarray]:
