@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from smcbench.worlds import Objects, Retina, Wall
+from smcbench.worlds.base import Rollout
 from smcbench.worlds.policies import fold
 
 from conftest import SMALL
@@ -56,7 +57,8 @@ def test_wall_queries_are_answered_by_the_simulator():
     setup = w.setup(rng)
     train, test = w.rollout(setup, "train", rng), w.rollout(setup, "test", rng)
     q = w.queries(setup, train, test, rng)
-    reading = w.sense(q.inputs["target"][:, 0], test.truth["wall"][q.inputs["step"]])
+    both = Rollout.concat([test, q.probe])
+    reading = w.sense(q.inputs["target"][:, 0], both.truth["wall"][q.inputs["step"]])
     np.testing.assert_array_equal(q.answers["outcome"], w.outcome_bin(reading))
     assert q.answers["outcome"].max() == w.n_outcome_bins - 1   # saturation bin is used
 
@@ -95,21 +97,26 @@ def test_objects_first_scene_has_no_overlap_and_later_backgrounds_are_redrawn():
                                   setup["background"][scenes["owner"][0] == 0])
 
 
-def test_objects_queries_point_at_unvisited_positions():
+def test_objects_queries_point_at_elements_the_probe_scene_never_showed():
     w = Objects.from_params(SMALL["objects"])
     rng = np.random.default_rng(5)
     setup = w.setup(rng)
     train, test = w.rollout(setup, "train", rng), w.rollout(setup, "test", rng)
     q = w.queries(setup, train, test, rng)
+    both = Rollout.concat([test, q.probe])
     step, delta = q.inputs["step"], q.inputs["target"].astype(int)
-    dest = test.obs["motor"][step].astype(int) + delta
-    assert (np.abs(delta).max(axis=1) <= w.query_max_step).all() and (np.abs(delta).sum(1) > 0).all()
-    visited = {(e, int(x), int(y)) for e, (x, y) in zip(test.obs["episode"], test.obs["motor"])}
-    ep = test.obs["episode"][step]
-    assert not any((e, x, y) in visited for e, (x, y) in zip(ep, dest))
-    vocab = q.inputs["outcomes"]
-    grids = test.episode_truth["grid"].reshape(-1, w.grid, w.grid)
+    assert (step >= test.n_steps).all()
+    dest = both.obs["motor"][step].astype(int) + delta
+    size = np.abs(delta).max(axis=1)
+    assert ((size >= w.sensor_size) & (size <= w.query_max_step)).all()
     k = w.sensor_size
+    ep = both.obs["episode"][step]
+    seen = np.zeros((ep.max() + 1, w.grid, w.grid), bool)
+    for e, (x, y) in zip(both.obs["episode"], both.obs["motor"].astype(int)):
+        seen[e, y:y + k, x:x + k] = True
+    assert not any(seen[e, y:y + k, x:x + k].any() for e, (x, y) in zip(ep, dest))
+    vocab = q.inputs["outcomes"]
+    grids = both.episode_truth["grid"].reshape(-1, w.grid, w.grid)
     for i in range(0, len(step), 7):
         x, y = dest[i]
         patch = grids[ep[i], y:y + k, x:x + k].ravel()

@@ -219,9 +219,10 @@ class Objects(World):
         shows) and is explored only on one side of a random cut (a half-plane of positions,
         ``test_coverage`` of them visited).  A query starts from a visited step and moves by
         ``dM`` (``sensor_size`` to ``query_max_step`` elements along the larger axis) onto a
-        patch none of whose elements the scene showed: nothing observed holds the answer.  The
-        outcome is the index of the patch in the train vocabulary, or ``len(vocabulary)``
-        ("novel").
+        patch none of whose elements the scene showed and that lies on an object (its outcome
+        is in the train vocabulary): nothing observed holds the answer, and the background's
+        smoothness does not give it either.  The outcome is the index of the patch in the train
+        vocabulary (``len(vocabulary)``, "novel", stays in the alphabet but is never the answer).
         """
         vocab = self.vocabulary(train)
         per = self.queries_per_probe
@@ -243,20 +244,21 @@ class Objects(World):
         size = np.abs(delta).max(axis=2)
         dx, dy = np.clip(dest[..., 0], 0, side - 1), np.clip(dest[..., 1], 0, side - 1)
         ok = inside & (size >= lo) & ~shown[local_ep[start], dy, dx]
+        # only destinations on an object's patch: "novel" (background, edges) would be answered
+        # by the scene's smoothness (a seen background patch near the destination) alone
+        outcome = _lookup(vocab, self.patches(values)[local_ep[start], dy * side + dx]
+                          .reshape(-1, k * k)).reshape(ok.shape)
+        ok &= outcome < len(vocab)
         has = ok.any(axis=1)
         pick = np.argmax(ok, axis=1)
         rows = np.nonzero(has)[0][: self.n_queries]
         step, delta = start[rows, pick[rows]], delta[rows, pick[rows]]
         order = np.argsort(step, kind="stable")
         step, delta = step[order], delta[order]
-        ep = local_ep[step]
-        at = motor[step] + delta
-        outcome_patch = self.patches(values)[ep, at[:, 1] * side + at[:, 0]]
-        assert not shown[ep, at[:, 1], at[:, 0]].any()
+        answer = outcome[rows, pick[rows]][order]
         inputs = {"step": (test.n_steps + step).astype(np.int64),
                   "target": delta.astype(np.float64), "outcomes": vocab}
-        return QuerySet(inputs=inputs, answers={"outcome": _lookup(vocab, outcome_patch)},
-                        probe=probe)
+        return QuerySet(inputs=inputs, answers={"outcome": answer}, probe=probe)
 
     def probe_scenes(self, setup: Mapping[str, np.ndarray], first: int, n_probe: int,
                      rng: np.random.Generator
