@@ -167,9 +167,10 @@ class Wall(World):
                 rng: np.random.Generator) -> QuerySet:
         """"What will I sense if I turn to theta*?", asked at the last step of probe episodes.
 
-        A probe episode holds one wall for ``probe_steps`` steps while the motor babbles inside
-        a random window of ``probe_window`` rad; each of its ``queries_per_probe`` targets is
-        drawn uniformly from the angles at least ``probe_margin`` rad outside the window.  The
+        A probe episode lasts ``probe_steps`` steps (its wall moving as in any episode) while
+        the motor babbles inside a random window of ``probe_window`` rad; each of its
+        ``queries_per_probe`` targets is drawn uniformly from the angles at least
+        ``probe_margin`` rad outside the window, and answered for the wall of the last step.  The
         probe never reads near theta*, so the answer lies only on other episodes' readings of
         the same wall: reaching it takes knowing which contingency the probe is in.
         """
@@ -187,14 +188,20 @@ class Wall(World):
 
     def probe_episodes(self, setup: Mapping[str, np.ndarray], first: int, n_probe: int,
                        rng: np.random.Generator) -> tuple[Rollout, np.ndarray, np.ndarray]:
-        """``n_probe`` probe episodes (ids from ``first``), their walls and window starts."""
+        """``n_probe`` probe episodes (ids from ``first``), the wall at each one's last step,
+        and their windows' starts."""
         n, w = self.probe_steps, self.probe_window
-        wall = rng.integers(0, self.n_walls, n_probe)
         low = rng.uniform(-self.theta_max, self.theta_max - w, n_probe)
         offset = Babbling(p_move=self.p_motor, step_sd=self.step_sd).trajectory(
             n_probe, n, 0.0, w, rng)
         theta = (low[:, None] + offset).ravel()
-        walls = np.repeat(wall, n)
+        # the wall moves as in every episode (rarely, in the standard datasets)
+        jumps = rng.random((n_probe, n)) < self.p_env
+        jumps[:, 0] = False
+        moves = rng.integers(1, self.n_walls, (n_probe, n)) * jumps
+        walls = (rng.integers(0, self.n_walls, n_probe)[:, None] + np.cumsum(moves, axis=1)
+                 ) % self.n_walls
+        wall, walls = walls[:, -1], walls.ravel()
         obs = {
             "t": np.tile(np.arange(n, dtype=np.int64), n_probe),
             "episode": np.repeat(np.arange(first, first + n_probe, dtype=np.int64), n),
