@@ -10,11 +10,11 @@ only:
   "what will I read at theta*?" is answered by the readings seen at that angle in the same
   contingency (alpha is chosen on counterfactual train pairs: the label of one step, the
   reading of a later or earlier step of its episode at another angle);
-* objects: the train samples are the observed moves no larger than the queries', grouped by
-  the contingency of the starting step, with the move itself as context; outcome = the index
-  of the patch reached in the query alphabet (or "novel").  A query "what after moving by dM
-  from here?" is answered by where the same move from the same contingency led: onto its own
-  patches, or off it;
+* objects: the train samples are the observed moves as long as the queries' that land on an
+  object, grouped by the contingency of the starting step, with the move itself as context;
+  outcome = the index of the patch reached in the query alphabet.  A query "which object patch
+  after moving by dM from here?" is answered by where the same move from the same contingency
+  led (backing off to the contingency's outcomes where the move was rarely seen);
 * retina: the method's visual-field map replaces the partition: the code of field b after
   saccade q is predicted from the code, before it, of the field the map names as its source.
 

@@ -237,8 +237,9 @@ class Objects(World):
         # unseen[e, y, x]: no element of the patch with corner (x, y) was shown in scene e
         shown = sliding_window_view(seen, (k, k), axis=(1, 2)).any(axis=(3, 4))
         n_try, lo, hi = 32, self.sensor_size, self.query_max_step
-        start = rng.choice(np.nonzero(near)[0], (n_probe * per, n_try))
-        delta = rng.integers(-hi, hi + 1, (n_probe * per, n_try, 2))
+        n_cand = 2 * n_probe * per                     # more than enough: the first n_queries
+        start = rng.choice(np.nonzero(near)[0], (n_cand, n_try))
+        delta = rng.integers(-hi, hi + 1, (n_cand, n_try, 2))
         dest = motor[start] + delta
         inside = np.all((dest >= 0) & (dest < side), axis=2)
         size = np.abs(delta).max(axis=2)
@@ -307,7 +308,8 @@ class Objects(World):
             "sensor_dtype": "float32",
             "commands": "integer displacements (dx, dy) between sensor positions",
             "query": "index in `outcomes` (train vocabulary) of the patch read after moving by "
-                     "`target`, or len(outcomes) for a novel patch",
+                     "`target` onto a patch of an object (len(outcomes), a novel patch, is in "
+                     "the alphabet but never the answer)",
         }
 
     @property
@@ -326,16 +328,19 @@ class Objects(World):
     def implied_log_proba(self, train, test, outputs: Mapping[str, np.ndarray], queries,
                           answers: np.ndarray, alpha: float | str,
                           info: dict | None = None) -> np.ndarray:
-        """"What after moving by dM from here?" from where the same move, observed on train
-        from the same contingency, led: onto its patches, or off it (context: the move; a move
-        seen rarely backs off to the contingency's own outcome distribution)."""
+        """"Which object patch after moving by dM from here?" from where the same move, observed
+        on train from the same contingency and landing on an object (as every query does), led
+        (context: the move; a move seen rarely backs off to the contingency's own outcomes)."""
         i, j = train.transitions()
         size = np.abs(train.command[j]).max(axis=1)
         keep = (size >= self.sensor_size) & (size <= self.query_max_step)
         i, j = i[keep], j[keep]
+        vocab = queries.alphabet["outcomes"]
+        outcome = outcome_index(vocab, train.sensor[j], self.outcome_tolerance)
+        onto = outcome < len(vocab)          # as the queries: moves that land on an object
+        i, j, outcome = i[onto], j[onto], outcome[onto]
         return implied_log_proba(
-            np.asarray(outputs["labels_train"])[i], self.move_context(train.command[j]),
-            outcome_index(queries.alphabet["outcomes"], train.sensor[j], self.outcome_tolerance),
+            np.asarray(outputs["labels_train"])[i], self.move_context(train.command[j]), outcome,
             np.asarray(outputs["labels_test"])[queries.step], self.move_context(queries.target),
             answers, queries.n_outcomes, alpha, info, backoff=True)
 
