@@ -48,7 +48,7 @@ def synthetic_record(dataset: str, label: str, track: str, seed: int, score: flo
 def quick_results(tmp_path_factory):
     """The references' records on the quick datasets, one seed, both tracks: synthetic."""
     root = tmp_path_factory.mktemp("lb")
-    scores = {"@truth": 1.0, "@oracle": 0.875, "@chance": 0.01, "@marginal": 0.0}
+    scores = {"@truth": 1.0, "@oracle": 0.875, "@chance": 0.01, "@marginal": 0.0, "@simulator": 1.0}
     for label in REFERENCES:
         for dataset in QUICK_DATASETS:
             for track in TRACKS:

@@ -217,7 +217,8 @@ class Objects(World):
 
         A probe scene places the objects anew on a fresh background (a scene no other episode
         shows) and is explored only on one side of a random cut (a half-plane of positions,
-        ``test_coverage`` of them visited).  A query starts from a visited step and moves by
+        ``test_coverage`` of them visited).  A query starts from a visited step that reads a
+        patch of an object (one of the outcomes: a method can see that) and moves by
         ``dM`` (``sensor_size`` to ``query_max_step`` elements along the larger axis) onto a
         patch none of whose elements the scene showed and that lies on an object (its outcome
         is in the train vocabulary): nothing observed holds the answer, and the background's
@@ -237,6 +238,9 @@ class Objects(World):
         # unseen[e, y, x]: no element of the patch with corner (x, y) was shown in scene e
         shown = sliding_window_view(seen, (k, k), axis=(1, 2)).any(axis=(3, 4))
         n_try, lo, hi = 32, self.sensor_size, self.query_max_step
+        # starts: steps near the cut that read an object's patch (one of the outcomes)
+        clean = probe.truth.get("clean_sensor", probe.obs["sensor"])
+        near &= _lookup(vocab, clean) < len(vocab)
         n_cand = 2 * n_probe * per                     # more than enough: the first n_queries
         start = rng.choice(np.nonzero(near)[0], (n_cand, n_try))
         delta = rng.integers(-hi, hi + 1, (n_cand, n_try, 2))
