@@ -86,6 +86,12 @@ def run(name: str, seed: int) -> dict:
     marginal_lp = world.implied_log_proba(
         train, test, world.structure_free_outputs(len(train), len(test)), queries, answers, alpha)
     hits: dict[str, float] = {}
+    if world.name == "wall":
+        edges = np.quantile(inst.train.sensor[:, 0], np.linspace(0, 1, world.n_walls + 1)[1:-1])
+        quant = {"labels_train": np.searchsorted(edges, inst.train.sensor[:, 0]),
+                 "labels_test": np.searchsorted(edges, inst.test.sensor[:, 0])}
+        sq = score(inst, quant, alpha)
+        rows["sensor-quantiles"], rows["sensor-quantiles alpha"] = sq["bits_gained"], sq["alpha"]
     if "@simulator" not in REFERENCES and world.name == "wall":
         return {"dataset": name, "seed": seed, "bits": rows, "hit_rate": hits,   # too long
                 "n_queries": len(queries), "spectral_s": round(spectral_s, 1)}   # episodes
@@ -96,11 +102,6 @@ def run(name: str, seed: int) -> dict:
         dist = (votes + 0.1) / (votes + 0.1).sum(axis=1, keepdims=True)
         rows["lookup-cross-episode"] = mixture_bits(dist, answers, marginal_lp)
         rows["lookup-cross-episode argmax right"] = float(np.mean(votes.argmax(axis=1) == answers))
-        edges = np.quantile(inst.train.sensor[:, 0], np.linspace(0, 1, world.n_walls + 1)[1:-1])
-        quant = {"labels_train": np.searchsorted(edges, inst.train.sensor[:, 0]),
-                 "labels_test": np.searchsorted(edges, inst.test.sensor[:, 0])}
-        sq = score(inst, quant, alpha)
-        rows["sensor-quantiles"], rows["sensor-quantiles alpha"] = sq["bits_gained"], sq["alpha"]
     return {"dataset": name, "seed": seed, "bits": rows, "hit_rate": hits,
             "n_queries": len(queries), "spectral_s": round(spectral_s, 1)}
 
