@@ -127,3 +127,23 @@ def test_objects_predictor_is_told_the_move():
     out = {"labels_train": np.zeros(2 * n, np.int64), "labels_test": np.zeros(2 * n, np.int64)}
     lp = w.implied_log_proba(obs, obs, out, q, answers, "heldout")
     assert lp.mean() > np.log(0.9)       # ignoring the move, the best is log(1/2)
+
+
+def test_wall_simulator_integrates_the_sensor_noise_over_the_bins():
+    from smcbench.worlds import Wall
+
+    class NoisyWall(Wall):                  # the sensor noise as a world parameter would give
+        noise_sd = 0.05
+
+    w = NoisyWall.from_params(SMALL["wall"])
+    theta = np.linspace(-0.7, 0.7, 9)
+    wall = np.arange(9) % w.n_walls
+    lp = w.reading_log_proba({}, theta, wall)
+    np.testing.assert_allclose(np.exp(lp).sum(axis=1), 1.0)
+    rng = np.random.default_rng(0)
+    draws = np.minimum(w.mean_reading({}, theta, wall)[:, None]
+                       + rng.normal(0, 0.05, (9, 20000)), w.s_max)
+    freq = np.stack([np.bincount(w.outcome_bin(d), minlength=w.n_outcome_bins) for d in draws])
+    np.testing.assert_allclose(np.exp(lp), freq / 20000, atol=0.015)
+    flat = Wall.from_params(SMALL["wall"]).reading_log_proba({}, theta, wall)
+    assert (np.exp(flat).max(axis=1) > 1 - 1e-6).all()          # noise-free: a point mass

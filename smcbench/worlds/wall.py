@@ -100,13 +100,27 @@ class Wall(World):
         of the queries and the probe episodes into the physics."""
         return self.sense(theta, wall)
 
+    def mean_reading(self, setup: Mapping[str, np.ndarray], theta: np.ndarray,
+                     wall: np.ndarray) -> np.ndarray:
+        """The noise-free distance along the ray before saturation (``d / cos(theta)``)."""
+        return self.distances[wall] / np.cos(theta)
+
     def reading_log_proba(self, setup: Mapping[str, np.ndarray], theta: np.ndarray,
                           wall: np.ndarray) -> np.ndarray:
         """log P(outcome bin | theta, wall), (n, n_outcome_bins): the sensor's own predictive
-        distribution.  The flat wall reads without noise: a point mass on the true bin, floored
-        at :data:`SIMULATOR_FLOOR` so that no outcome has log 0."""
-        p = np.zeros((len(theta), self.n_outcome_bins))
-        p[np.arange(len(theta)), self.outcome_bin(self.sense(theta, wall))] = 1.0
+        distribution.  A reading is ``min(mean + N(0, noise_sd^2), s_max)``, so each bin's
+        probability is the normal mass between its boundaries (the last bin: at or beyond
+        ``s_max``); a noise-free sensor is a point mass on the true bin.  Floored at
+        :data:`SIMULATOR_FLOOR` so that no outcome has log 0."""
+        sd = float(getattr(self, "noise_sd", 0.0))
+        if sd > 0:
+            from scipy.special import ndtr
+            cuts = np.r_[-np.inf, self.outcome_edges()[1:-1], self.s_max, np.inf]
+            mean = self.mean_reading(setup, theta, wall)
+            p = np.diff(ndtr((cuts[None, :] - mean[:, None]) / sd), axis=1)
+        else:
+            p = np.zeros((len(theta), self.n_outcome_bins))
+            p[np.arange(len(theta)), self.outcome_bin(self.reading(setup, theta, wall))] = 1.0
         return np.log((1.0 - SIMULATOR_FLOOR) * p + SIMULATOR_FLOOR / self.n_outcome_bins)
 
     def outcome_edges(self) -> np.ndarray:
