@@ -48,7 +48,7 @@ class Objects(World):
     p_background: float = 0.05
     train_scenes: int = 300
     test_scenes: int = 100
-    #: fraction of positions visited in a test scene; queries ask about the unvisited ones
+    #: fraction of positions visited in a test scene (in a probe scene: of its side of the cut)
     test_coverage: float = 0.5
     n_queries: int = 10_000
     query_max_step: int = 6
@@ -235,7 +235,7 @@ class Objects(World):
         side, k = self.side, self.sensor_size
         motor = probe.obs["motor"].astype(np.int64)
         local_ep = probe.obs["episode"] - first
-        # unseen[e, y, x]: no element of the patch with corner (x, y) was shown in scene e
+        # shown[e, y, x]: some element of the patch with corner (x, y) was shown in scene e
         shown = sliding_window_view(seen, (k, k), axis=(1, 2)).any(axis=(3, 4))
         n_try, lo, hi = 32, self.sensor_size, self.query_max_step
         # starts: steps near the cut that read an object's patch (one of the outcomes)

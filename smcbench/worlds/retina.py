@@ -235,7 +235,8 @@ class Retina(World):
         code_rng, probe_rng = rng.spawn(2)
         codebook = self.codebook(train, code_rng, setup)
         n_sacc, n_f = len(self.commands), self.n_fields
-        n_probe = -(-self.n_queries // (n_sacc * n_f // 2))     # >= half the saccades are valid
+        # on average ~27 of the 32 (saccade, field) pairs keep the camera inside: ample probes
+        n_probe = -(-self.n_queries // (n_sacc * n_f // 2))
         probe = self.probe_scenes(setup, int(test.obs["episode"].max()) + 1, n_probe, probe_rng)
         high = self.scene_size - self.camera
         xy = probe.obs["motor"].astype(np.int64)
