@@ -104,7 +104,7 @@ def test_one_episode_is_singular(tmp_path, capsys):
     sets = sum((["--set", f"{k}={v}"] for k, v in over.items()), [])
     code, _, err = run_main(capsys, "generate", "wall", "--out", str(tmp_path / "w"), "--summary",
                             "--quiet", *sets)
-    assert code == 0 and "in 1 episode," in err and "1 episodes" not in err, err
+    assert code == 0 and "in 1 episode," in err and " 1 episodes" not in err, err
 
 
 def test_a_failing_method_is_reported_once(methods_file, capsys):

@@ -111,7 +111,7 @@ def test_objects_queries_point_at_elements_the_probe_scene_never_showed():
     assert ((size >= w.sensor_size) & (size <= w.query_max_step)).all()
     k = w.sensor_size
     ep = both.obs["episode"][step]
-    seen = np.zeros((ep.max() + 1, w.grid, w.grid), bool)
+    seen = np.zeros((both.obs["episode"].max() + 1, w.grid, w.grid), bool)
     for e, (x, y) in zip(both.obs["episode"], both.obs["motor"].astype(int)):
         seen[e, y:y + k, x:x + k] = True
     assert not any(seen[e, y:y + k, x:x + k].any() for e, (x, y) in zip(ep, dest))
