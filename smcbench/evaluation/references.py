@@ -11,6 +11,9 @@
   construction cannot discover contingencies, given exactly what a method is given;
 * ``@bound-single-reading`` — each step's Bayes-optimal label from its own reading alone
   (:meth:`smcbench.worlds.base.World.single_reading_bound`; where a world has none, the truth).
+* ``@simulator`` — the world's own predictive distribution of each query's outcome given the
+  hidden state (:meth:`World.simulator_log_proba`): the entropy floor of the prediction task,
+  so ``@marginal`` and ``@simulator`` bound every method's bits gained.
 
 Each world says what these are in its own terms (:class:`smcbench.worlds.base.World`).
 """
@@ -26,8 +29,8 @@ from .instance import Instance
 
 #: the single-reading bound row
 BOUND_SINGLE_READING = "@bound-single-reading"
-REFERENCES = ("@truth", "@state-majority", "@chance", "@marginal", *SHORTCUTS,
-              BOUND_SINGLE_READING)
+REFERENCES = ("@truth", "@state-majority", "@chance", "@marginal", "@simulator",
+              *SHORTCUTS, BOUND_SINGLE_READING)
 #: reference rows that were renamed, and their current names
 RENAMED = {"@oracle": "@state-majority"}
 #: the @chance row's stream, spawned from the evaluation seed
@@ -69,6 +72,13 @@ def reference_outputs(name: str, inst: Instance, seed: int,
         out = world.chance_outputs(np.random.default_rng([seed, CHANCE_STREAM]), n_train, n_test)
     elif name == "@marginal":
         out = world.structure_free_outputs(n_train, n_test)
+    elif name == "@simulator":
+        lp = world.simulator_log_proba(inst.test_truth.setup, inst.queries, inst.view[1],
+                                       inst.test_truth)
+        if lp is None:
+            raise MethodError(f"world {world.name!r} gives no simulator predictive distribution")
+        out = dict(world.structure_free_outputs(n_train, n_test), log_proba=np.asarray(lp),
+                   predictor="the world's simulator")
     else:
         check_reference_name(name)
         raise MethodError(f"unknown reference {name!r} (known: {', '.join(REFERENCES)})")
