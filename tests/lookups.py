@@ -82,10 +82,21 @@ def objects(world, test, queries) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     return {"exact": (exact_ans, exact_ok), "nearest": (near_ans, np.ones(len(dest), bool))}
 
 
-def retina(world, test, queries) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def _with_motor(obs, motor: np.ndarray):
+    """``obs`` with its motor column replaced (the look-ups read positions from it)."""
+    from dataclasses import replace
+    return replace(obs, motor=motor)
+
+
+def retina(world, test, queries, position=None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Exact: field b of a step of the query's scene taken at the destination; nearest: field b
     at the visited position nearest the destination; rebuilt: field b's pixels at the
-    destination pieced together from every image of the scene (the camera's geometry known)."""
+    destination pieced together from every image of the scene (the camera's geometry known).
+
+    ``position``: the camera's positions, where the body hides them from the observations
+    (given here from the truth: a look-up stronger than any method could make)."""
+    if position is not None:
+        test = _with_motor(test, np.asarray(position, np.float64))
     codebook = queries.alphabet["codebook"]
     sacc, field = queries.target[:, 0].astype(np.int64), queries.target[:, 1].astype(np.int64)
     dest = test.motor[queries.step].astype(np.int64) + world.commands[sacc]

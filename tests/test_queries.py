@@ -69,15 +69,19 @@ def test_a_lookup_of_the_destination_in_the_test_observations_gains_nothing(inst
     marginal = world.implied_log_proba(
         train, test, world.structure_free_outputs(len(train), len(test)), queries, answers,
         "heldout")
-    found = lookups.LOOKUPS[world.name](world, test, queries)
+    extra = ({"position": inst.test_truth.steps["position"]}
+             if "position" in inst.test_truth.steps else {})
+    found = lookups.LOOKUPS[world.name](world, test, queries, **extra)
     bits, hit = lookups.lookup_bits(*found["exact"], answers, marginal)
     assert hit == 0.0 and bits < 1e-12                  # the destination is never observed
     bits, _ = lookups.lookup_bits(*found["nearest"], answers, marginal)
     truth = _bits(inst, "@truth")
     if world.name == "retina":
         # the nearest image is the probe's own, the scene's only one: its field b tells of field
-        # b after the saccade only through the scene's smoothness (nothing on white noise)
-        assert bits < 0.25 * truth
+        # b after the saccade only through the scene's smoothness and, with saccades shorter
+        # than a field, the part of field b's content that stays inside it (2 of 5 columns at
+        # 3 px): never the destination itself, and well below the truth's map
+        assert bits < 0.5 * truth
         # pieced together with the camera's geometry, the image gives exactly the fields the
         # visual-field map carries over (4 of 8 per straight saccade, 1 of 4 per diagonal one)
         rebuilt, hit = lookups.lookup_bits(*found["rebuilt"], answers, marginal)
@@ -97,8 +101,9 @@ def test_wall_probe_never_reads_near_its_targets(instances):
     assert (test.t[q.step] == w.probe_steps - 1).all()  # asked at the probe's last step
 
 
-def test_wall_alpha_is_chosen_on_counterfactual_pairs_so_sensor_labels_lose_little(instances):
-    inst = instances["wall"]
+def test_wall_alpha_is_chosen_on_counterfactual_pairs_so_sensor_labels_lose_little():
+    # the paper's flat wall, where same-step alpha gave sensor-quantile labels -7.9 bits
+    inst = Instance(in_memory(resolve("wall-paper", SMALL["wall"]), 0))
     train, test = inst.train, inst.test
     edges = np.quantile(train.sensor[:, 0], np.linspace(0, 1, inst.world.n_walls + 1)[1:-1])
     out = {"labels_train": np.searchsorted(edges, train.sensor[:, 0]),
@@ -132,10 +137,8 @@ def test_objects_predictor_is_told_the_move():
 def test_wall_simulator_integrates_the_sensor_noise_over_the_bins():
     from smcbench.worlds import Wall
 
-    class NoisyWall(Wall):                  # the sensor noise as a world parameter would give
-        noise_sd = 0.05
-
-    w = NoisyWall.from_params(SMALL["wall"])
+    flat = {**SMALL["wall"], "relief_sd": 0.0, "noise_sd": 0.0}
+    w = Wall.from_params({**flat, "noise_sd": 0.05})
     theta = np.linspace(-0.7, 0.7, 9)
     wall = np.arange(9) % w.n_walls
     lp = w.reading_log_proba({}, theta, wall)
@@ -145,5 +148,5 @@ def test_wall_simulator_integrates_the_sensor_noise_over_the_bins():
                        + rng.normal(0, 0.05, (9, 20000)), w.s_max)
     freq = np.stack([np.bincount(w.outcome_bin(d), minlength=w.n_outcome_bins) for d in draws])
     np.testing.assert_allclose(np.exp(lp), freq / 20000, atol=0.015)
-    flat = Wall.from_params(SMALL["wall"]).reading_log_proba({}, theta, wall)
+    flat = Wall.from_params(flat).reading_log_proba({}, theta, wall)
     assert (np.exp(flat).max(axis=1) > 1 - 1e-6).all()          # noise-free: a point mass

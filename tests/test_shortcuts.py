@@ -29,7 +29,8 @@ FLAT_WALL = {"train_steps": 24000, "test_steps": 8000, "episode_steps": 4000,
 @lru_cache(maxsize=None)
 def _inst(name: str, seed: int = 0) -> Instance:
     overrides = FLAT_WALL if name == "wall-flat" else SHRUNK[name]
-    return Instance(in_memory(resolve(name.replace("-flat", ""), overrides), seed))
+    base = "wall-paper" if name == "wall-flat" else name     # the paper's flat, noise-free wall
+    return Instance(in_memory(resolve(base, overrides), seed))
 
 
 def test_the_suite_is_listed_among_the_references():
