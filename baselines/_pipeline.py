@@ -21,20 +21,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from smcbench import graph
-from smcbench.states import KMeansStates, PatchStates, encode_fields, field_codebook, sensorimotor_features
+from smcbench.states import (KMeansStates, PatchStates, encode_fields, field_codebook,
+                             sensorimotor_features, sensorimotor_form)
 
 
 FORMS = ("continuous", "patches", "fields")
-
-
-def sensorimotor_form(description: dict) -> str:
-    """The body's form: ``"fields"`` (receptive fields listed), ``"continuous"`` (no discrete
-    command set), else ``"patches"`` (discrete displacements between sensor positions)."""
-    if description.get("fields") is not None:
-        return "fields"
-    if description.get("commands") is None:
-        return "continuous"
-    return "patches"
 
 
 class Pipeline:
@@ -61,7 +52,7 @@ class Pipeline:
         getattr(self, f"_fit_{self.form_}")(obs)
         self.summary_ = {"n_states": int(len(self.partition_)),
                          "n_subgraphs": int(self.partition_.max()) + 1}
-        for name in ("k_", "inflation_", "resolution_"):
+        for name in ("k_", "inflation_", "resolution_", "states_cached_"):
             if hasattr(self, name):
                 self.summary_[name.rstrip("_")] = getattr(self, name)
         return self
@@ -81,6 +72,7 @@ class Pipeline:
     # -- forms ------------------------------------------------------------------------------------
     def _fit_continuous(self, obs) -> None:
         model = KMeansStates(self.n_states, seed=self.seed).fit(sensorimotor_features(obs))
+        self.states_cached_ = model.cached_       # read from the evaluator's precomputed store
         counts = graph.transition_counts(model.states_, obs.episode, self.n_states)
         self.transition_matrix_ = graph.row_normalize(counts)
         self.affinity_ = graph.symmetrize(self.transition_matrix_)

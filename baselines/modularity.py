@@ -8,8 +8,6 @@ from smcbench import partition
 from ._pipeline import Pipeline
 
 
-
-
 class Modularity(Pipeline):
     """Louvain modularity maximisation with a fixed seed (python-igraph's multilevel).
 
@@ -25,20 +23,17 @@ class Modularity(Pipeline):
         self.backend = backend
         self.max_steps = max_steps
 
-    def _run(self, affinity, resolution: float) -> np.ndarray:
-        return partition.modularity_partition(affinity, self.seed, resolution=resolution,
-                                              backend=self.backend)
-
     def _partition(self, affinity, transitions) -> np.ndarray:
         k = self.n_contingencies
+        graph = partition.ModularityGraph(affinity, self.backend)   # built once for every try
         if k is None:
             self.resolution_ = float(self.resolution)
-            return self._run(affinity, self.resolution_)
+            return graph.partition(self.seed, self.resolution_)
         lo, hi = np.log(1e-3), np.log(1e3)
         best = None
         res = float(self.resolution)
         for _ in range(self.max_steps):
-            labels = self._run(affinity, res)
+            labels = graph.partition(self.seed, res)
             count = int(labels.max()) + 1
             if best is None or abs(count - k) < abs(best[0] - k):
                 best = (count, res, labels)

@@ -40,6 +40,7 @@ __all__ = [
     "eigengap_k",
     "markov_partition",
     "modularity_partition",
+    "ModularityGraph",
     "modularity",
     "planted_partition",
 ]
@@ -482,6 +483,65 @@ def _igraph_graph(W: sp.csr_array):
     return g, U.data
 
 
+class ModularityGraph:
+    """``symmetrize(A)`` prepared once for many modularity maximisations (e.g. a resolution
+    search): symmetrising and building the igraph graph cost about as much as one Louvain run.
+
+    ``partition(seed, resolution)`` returns exactly what
+    ``modularity_partition(A, seed, resolution, backend)`` returns.
+    """
+
+    BACKENDS = ("igraph", "leiden", "networkx")
+
+    def __init__(self, A, backend: Literal["igraph", "leiden", "networkx"] = "igraph"):
+        if backend not in self.BACKENDS:
+            raise ValueError(f"backend must be 'igraph', 'leiden' or 'networkx', got {backend!r}")
+        self.backend = backend
+        self.W = symmetrize(A)
+        self.n = self.W.shape[0]
+        self._graph = None
+
+    def _built(self):
+        """The backend's graph, built on first use."""
+        if self._graph is None:
+            if self.backend in ("igraph", "leiden"):
+                self._graph = _igraph_graph(self.W)
+            else:
+                import networkx as nx
+
+                G = nx.Graph()
+                G.add_nodes_from(range(self.n))
+                U = sp.triu(self.W, k=1, format="coo")
+                G.add_weighted_edges_from(zip(U.row.tolist(), U.col.tolist(), U.data.tolist()))
+                self._graph = G
+        return self._graph
+
+    def partition(self, seed: int, resolution: float = 1.0) -> np.ndarray:
+        """Labels of one modularity maximisation at ``resolution`` with ``seed``."""
+        if self.backend in ("igraph", "leiden"):
+            g, w = self._built()
+            state = random.getstate()
+            try:
+                random.seed(seed)
+                if self.backend == "igraph":
+                    cl = g.community_multilevel(weights=w, resolution=resolution)
+                else:
+                    cl = g.community_leiden(objective_function="modularity", weights=w,
+                                            resolution=resolution, n_iterations=-1)
+            finally:
+                random.setstate(state)
+            return _canonical(np.asarray(cl.membership, dtype=np.int64))
+        import networkx as nx
+
+        comms = nx.community.louvain_communities(self._built(), weight="weight",
+                                                 resolution=resolution, seed=seed)
+        members = np.concatenate([np.fromiter(c, dtype=np.int64) for c in comms])
+        sizes = np.array([len(c) for c in comms])
+        labels = np.empty(self.n, dtype=np.int64)
+        labels[members] = np.repeat(np.arange(len(comms)), sizes)
+        return _canonical(labels)
+
+
 def modularity_partition(
     A,
     seed: int,
@@ -494,38 +554,10 @@ def modularity_partition(
     ``"leiden"``: ``Graph.community_leiden(objective_function="modularity",
     n_iterations=-1)``; ``"networkx"``: ``louvain_communities(seed=seed)``
     (20-90x slower).  igraph draws from Python's ``random`` module, which is
-    seeded with ``seed`` and restored afterwards.
+    seeded with ``seed`` and restored afterwards.  Several resolutions on one
+    graph: :class:`ModularityGraph` (builds the graph once).
     """
-    W = symmetrize(A)
-    n = W.shape[0]
-    if backend in ("igraph", "leiden"):
-        g, w = _igraph_graph(W)
-        state = random.getstate()
-        try:
-            random.seed(seed)
-            if backend == "igraph":
-                cl = g.community_multilevel(weights=w, resolution=resolution)
-            else:
-                cl = g.community_leiden(objective_function="modularity", weights=w,
-                                        resolution=resolution, n_iterations=-1)
-        finally:
-            random.setstate(state)
-        return _canonical(np.asarray(cl.membership, dtype=np.int64))
-    if backend == "networkx":
-        import networkx as nx
-
-        G = nx.Graph()
-        G.add_nodes_from(range(n))
-        U = sp.triu(W, k=1, format="coo")
-        G.add_weighted_edges_from(zip(U.row.tolist(), U.col.tolist(), U.data.tolist()))
-        comms = nx.community.louvain_communities(G, weight="weight",
-                                                 resolution=resolution, seed=seed)
-        members = np.concatenate([np.fromiter(c, dtype=np.int64) for c in comms])
-        sizes = np.array([len(c) for c in comms])
-        labels = np.empty(n, dtype=np.int64)
-        labels[members] = np.repeat(np.arange(len(comms)), sizes)
-        return _canonical(labels)
-    raise ValueError(f"backend must be 'igraph', 'leiden' or 'networkx', got {backend!r}")
+    return ModularityGraph(A, backend).partition(seed, resolution)
 
 
 # --------------------------------------------------------------------------

@@ -17,7 +17,22 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["sensorimotor_features", "KMeansStates", "MiniBatchStates", "PatchStates",
-           "field_contents", "field_codebook", "encode_fields", "rows_as_void"]
+           "field_contents", "field_codebook", "encode_fields", "rows_as_void",
+           "sensorimotor_form", "precompute_states", "DEFAULT_N_STATES", "DEFAULT_N_CODES"]
+
+#: the paper's discretisation sizes: k-means states of the wall, codes of the retina's fields
+DEFAULT_N_STATES = 430
+DEFAULT_N_CODES = 10
+
+
+def sensorimotor_form(description: dict) -> str:
+    """The body's form: ``"fields"`` (receptive fields listed), ``"continuous"`` (no discrete
+    command set), else ``"patches"`` (discrete displacements between sensor positions)."""
+    if description.get("fields") is not None:
+        return "fields"
+    if description.get("commands") is None:
+        return "continuous"
+    return "patches"
 
 
 # -- small and exact ---------------------------------------------------------------------------------
@@ -26,25 +41,61 @@ def sensorimotor_features(obs) -> np.ndarray:
     return np.hstack([obs.sensor.reshape(len(obs), -1), obs.motor.reshape(len(obs), -1)]).astype(np.float64)
 
 
+def _fitted_kmeans(centres: np.ndarray, labels: np.ndarray, **params):
+    """A fitted ``sklearn`` KMeans holding exactly ``centres`` and ``labels``: fitted on the
+    centres themselves (sklearn sets up its own state), then given the stored results, so that
+    ``predict`` is the same call on the same centres as on the KMeans that produced them."""
+    from sklearn.cluster import KMeans
+    km = KMeans(len(centres), init=centres, n_init=1, max_iter=1, **params).fit(centres)
+    km.cluster_centers_ = np.array(centres, dtype=np.float64)
+    km.labels_ = labels
+    return km
+
+
 @dataclass
 class KMeansStates:
-    """k-means discretisation of standardised features (fit on train, applied to any split)."""
+    """k-means discretisation of standardised features (fit on train, applied to any split).
 
-    n_states: int = 430
+    ``fit`` first looks the result up in the evaluator's store of precomputed results
+    (:mod:`smcbench.precomputed`, keyed by the standardised features and every parameter), and
+    computes it on a miss; ``cached_`` says which.  ``save()`` writes the fit to the store.
+    """
+
+    n_states: int = DEFAULT_N_STATES
     seed: int = 0
     n_init: int = 1
     max_iter: int = 100
 
     def fit(self, features: np.ndarray) -> "KMeansStates":
         from sklearn.cluster import KMeans
+
+        from . import precomputed
         self.mean_ = features.mean(axis=0)
         self.scale_ = features.std(axis=0)
         self.scale_[self.scale_ == 0] = 1.0
         z = (features - self.mean_) / self.scale_
-        self.kmeans_ = KMeans(self.n_states, n_init=self.n_init, max_iter=self.max_iter,
-                              random_state=self.seed).fit(z)
+        self.key_ = precomputed.key("kmeans-states", {"n_states": self.n_states, "seed": self.seed,
+                                                      "n_init": self.n_init,
+                                                      "max_iter": self.max_iter}, z)
+        hit = precomputed.load(self.key_, ("centres", "labels"))
+        km = None
+        if hit is not None and hit["centres"].shape == (self.n_states, z.shape[1]) \
+                and hit["labels"].shape == (len(z),):
+            km = _fitted_kmeans(hit["centres"], hit["labels"].astype(np.int32),
+                                random_state=self.seed)
+        self.cached_ = km is not None
+        if km is None:
+            km = KMeans(self.n_states, n_init=self.n_init, max_iter=self.max_iter,
+                        random_state=self.seed).fit(z)
+        self.kmeans_ = km
         self.states_ = self.kmeans_.labels_.astype(np.int64)
         return self
+
+    def save(self) -> None:
+        """Write this fit to the precomputed store (the evaluator's data preparation)."""
+        from . import precomputed
+        precomputed.save(self.key_, {"centres": self.kmeans_.cluster_centers_,
+                                     "labels": self.kmeans_.labels_})
 
     def transform(self, features: np.ndarray) -> np.ndarray:
         return self.kmeans_.predict((features - self.mean_) / self.scale_).astype(np.int64)
@@ -102,11 +153,52 @@ def field_contents(obs) -> np.ndarray:
     return obs.sensor[:, fields]
 
 
-def field_codebook(obs, n_codes: int = 10, seed: int = 0) -> np.ndarray:
-    """A k-means codebook of field contents shared by all fields (the paper's retina step)."""
+def field_codebook(obs, n_codes: int = DEFAULT_N_CODES, seed: int = 0, *,
+                   save: bool = False) -> np.ndarray:
+    """A k-means codebook of field contents shared by all fields (the paper's retina step).
+
+    Read from the evaluator's precomputed store when it holds this very computation
+    (:mod:`smcbench.precomputed`); ``save`` writes it there (the evaluator's data preparation).
+    """
     from sklearn.cluster import KMeans
+
+    from . import precomputed
     x = field_contents(obs).reshape(-1, np.asarray(obs.description["fields"]).shape[1])
-    return KMeans(n_codes, n_init=4, random_state=seed).fit(x.astype(np.float64)).cluster_centers_
+    x = x.astype(np.float64)
+    address = precomputed.key("field-codebook", {"n_codes": n_codes, "seed": seed, "n_init": 4}, x)
+    hit = precomputed.load(address, ("centres",))
+    if hit is not None and hit["centres"].shape == (n_codes, x.shape[1]):
+        return hit["centres"]
+    centres = KMeans(n_codes, n_init=4, random_state=seed).fit(x).cluster_centers_
+    if save:
+        precomputed.save(address, {"centres": centres})
+    return centres
+
+
+def precompute_states(obs, seed: int, threads: int = 1) -> list[str]:
+    """The evaluator's data preparation: store the paper's discretisation of ``obs`` (train)
+    for ``seed`` (k-means states of a continuous body, the field codebook of a retina), computed
+    with ``threads`` BLAS/OpenMP threads as a method's run has them; returns what was stored.
+
+    Every baseline and track of the instance then reads it instead of computing it again; a
+    result is a pure function of its key (:mod:`smcbench.precomputed`), so scores do not move.
+    """
+    from threadpoolctl import threadpool_limits
+
+    from . import precomputed
+    if precomputed.store_dir() is None:
+        return []
+    form = sensorimotor_form(obs.description)
+    with threadpool_limits(threads):
+        if form == "continuous":
+            model = KMeansStates(DEFAULT_N_STATES, seed=seed).fit(sensorimotor_features(obs))
+            if not model.cached_:
+                model.save()
+            return ["kmeans-states"]
+        if form == "fields":
+            field_codebook(obs, DEFAULT_N_CODES, seed, save=True)
+            return ["field-codebook"]
+    return []
 
 
 def encode_fields(obs, codebook: np.ndarray) -> np.ndarray:

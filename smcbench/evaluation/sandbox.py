@@ -143,9 +143,12 @@ def child_path() -> list[str]:
 
 
 def _env(threads: int) -> dict[str, str]:
+    from .. import precomputed
+    store = precomputed.store_dir()           # read-only inside: the evaluator alone writes it
     env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "HOME": "/tmp", "TMPDIR": "/tmp",
            "LANG": "C.UTF-8", "PYTHONHASHSEED": "0", "PYTHONDONTWRITEBYTECODE": "1",
-           "SMCBENCH_CHILD_PATH": json.dumps(child_path())}
+           "SMCBENCH_CHILD_PATH": json.dumps(child_path()),
+           precomputed.ENV: str(store) if store is not None else ""}
     for var in THREAD_VARS:
         env[var] = str(threads)
     return env

@@ -24,6 +24,7 @@ from ..storage import read_manifest
 from ..methods import MethodError, MethodSpec, locate, scorer_hash
 from ..records import seal
 from ..spec import DatasetSpec, SpecError
+from ..states import precompute_states
 from .confinement import probe
 from .instance import Instance
 from .references import REFERENCES
@@ -72,9 +73,13 @@ def spec_from_task(task: dict[str, Any]) -> DatasetSpec:
 
 # -- the worker's side -------------------------------------------------------------------------
 def prepare_instance(task: dict[str, Any]) -> dict[str, Any]:
-    """Task: generate (or find) an instance where it runs; return its content hash."""
+    """Task: generate (or find) an instance where it runs, and store the toolkit's
+    discretisation of its train observations for the baselines' runs
+    (:func:`smcbench.states.precompute_states`); return its content hash."""
     spec = spec_from_task(task)
     folder = generate_here(spec, task["seed"])
+    precompute_states(open_folder(folder).observations("train"), int(task["seed"]),
+                      int(spec.evaluation["threads"]))
     return {"content_sha256": read_manifest(folder)["content_sha256"],
             "pinned": spec.content_sha256.get(str(task["seed"])) or None,
             "host": socket.gethostname()}
