@@ -17,6 +17,8 @@ pipeline follows the form of the agent's body as its description states it
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -49,6 +51,8 @@ class Pipeline:
         self.form_ = sensorimotor_form(obs.description)
         if not isinstance(self.n_states, int) or self.n_states < 2:
             raise ValueError(f"n_states must be an integer >= 2, got {self.n_states!r}")
+        self.stage_seconds_: dict[str, float] = {}
+        self._clock = time.process_time()
         getattr(self, f"_fit_{self.form_}")(obs)
         self.summary_ = {"n_states": int(len(self.partition_)),
                          "n_subgraphs": int(self.partition_.max()) + 1}
@@ -69,15 +73,24 @@ class Pipeline:
     def visual_field_map(self) -> np.ndarray:
         return self.visual_field_map_
 
+    def _stage(self, name: str) -> None:
+        """Close the fit stage ``name`` (CPU seconds since the previous one), for the profile."""
+        now = time.process_time()
+        self.stage_seconds_[name] = now - self._clock
+        self._clock = now
+
     # -- forms ------------------------------------------------------------------------------------
     def _fit_continuous(self, obs) -> None:
         model = KMeansStates(self.n_states, seed=self.seed).fit(sensorimotor_features(obs))
         self.states_cached_ = model.cached_       # read from the evaluator's precomputed store
+        self._stage("states")
         counts = graph.transition_counts(model.states_, obs.episode, self.n_states)
         self.transition_matrix_ = graph.row_normalize(counts)
         self.affinity_ = graph.symmetrize(self.transition_matrix_)
         self.states_model_ = model
+        self._stage("graph")
         self.partition_ = self._partition(self.affinity_, self.transition_matrix_)
+        self._stage("partition")
         sizes = np.bincount(self.partition_[model.states_])
         self.fallback_ = int(sizes.argmax())
 
@@ -85,12 +98,15 @@ class Pipeline:
         first = obs.episode == obs.episode[0]
         model = PatchStates(salient=self.salient).fit(obs.sensor[first])
         states = model.transform(obs.sensor)
+        self._stage("states")
         recur, presence = graph.recurrence_counts(states, obs.motor, obs.episode, model.n_states)
         n_scenes = np.unique(obs.episode).size
         self.transition_matrix_ = (recur / n_scenes).tocsr()   # per-scene recurrence frequency
         self.affinity_ = graph.symmetrize(self.transition_matrix_)
         self.states_model_ = model
+        self._stage("graph")
         self.partition_ = self._partition(self.affinity_, self.transition_matrix_)
+        self._stage("partition")
         # unseen readings (new backgrounds, straddling patches) join the least recurrent subgraph
         k = int(self.partition_.max()) + 1
         mean_presence = np.bincount(self.partition_, weights=presence, minlength=k) / \

@@ -66,8 +66,14 @@ def reproduce(results: Path = Path("results"), leaderboard: Path = Path("leaderb
               methods: tuple[str, ...] = BASELINES, seeds: tuple[int, ...] | None = None,
               readme: Path | None = None, cards: Path | None = None,
               executor: str | Executor = "process",
-              scheduler: str | None = None) -> dict[str, int]:
+              scheduler: str | None = None, datasets: tuple[str, ...] | None = None,
+              profile: dict | None = None) -> dict[str, int]:
     """Generate, evaluate what is missing, render; return counts of kept/run/failed records.
+
+    ``datasets`` limits the run to these standard datasets (by name); ``profile``, if given, is
+    filled with the seconds of each stage (``prepare_s``, ``runs_s``, ``render_s``) and, per
+    instance, its generation and precomputation (``instances``), for
+    ``benchmarks/bench_reproduce.py``.
 
     ``executor``: ``"process"`` (``jobs`` local processes), ``"thread"``, ``"dask"`` (the workers
     of the cluster whose scheduler is at ``scheduler``), or an ``Executor`` given as is.
@@ -81,7 +87,7 @@ def reproduce(results: Path = Path("results"), leaderboard: Path = Path("leaderb
         for warning in getattr(pool, "warnings", []):
             logger.warning(f"[reproduce] warning: {warning}")
         return _reproduce_on(pool, results, leaderboard, quick, force, methods, seeds, readme,
-                             cards)
+                             cards, datasets, {} if profile is None else profile)
     except KeyboardInterrupt:
         ex.stop(pool)             # the runs in progress end now, their methods' trees killed
         raise
@@ -92,8 +98,16 @@ def reproduce(results: Path = Path("results"), leaderboard: Path = Path("leaderb
 
 def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool, force: bool,
                   methods: tuple[str, ...], seeds: tuple[int, ...] | None,
-                  readme: Path | None, cards: Path | None = None) -> dict[str, int]:
+                  readme: Path | None, cards: Path | None = None,
+                  datasets: tuple[str, ...] | None = None,
+                  profile: dict | None = None) -> dict[str, int]:
+    profile = {} if profile is None else profile
     specs = _quick_specs() if quick else [resolve(n) for n in standard_names()]
+    if datasets is not None:
+        unknown = sorted(set(datasets) - {s.name for s in specs})
+        if unknown:
+            raise ValueError(f"not a standard dataset: {', '.join(unknown)}")
+        specs = [s for s in specs if s.name in datasets]
     seeds = seeds if seeds is not None else ((0,) if quick else SEEDS)
     all_methods = [MethodSpec(m) for m in (*REFERENCES, *methods)]
     codes = {m.name: tk.method_code_hash(m.name) for m in all_methods}
@@ -115,6 +129,8 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
                 logger.error(f"[reproduce] error: {spec.name} s{seed}: {tk.one_line(exc)}")
                 continue
             content[(spec.name, seed)] = info["content_sha256"]
+            profile.setdefault("instances", {})[f"{spec.name} s{seed}"] = {
+                k: info[k] for k in ("generate_s", "precompute_s") if k in info}
             logger.info(f"[{n}/{len(instances)} {time.perf_counter() - t0:.0f} s] {spec.name} "
                         f"s{seed} ready")
             if info["pinned"] and info["pinned"] != info["content_sha256"]:
@@ -122,6 +138,7 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
                     f"[reproduce] warning: {spec.name} s{seed} on {info['host']}: content "
                     f"{info['content_sha256'][:16]} differs from the pinned {info['pinned'][:16]} "
                     f"(other numpy/CPU?); results will not match the leaderboard's instances")
+    profile["prepare_s"] = time.perf_counter() - t0
     logger.info(f"[reproduce] {len(content)} dataset instances ready "
                 f"({time.perf_counter() - t0:.0f} s)")
     # 2. which runs are missing
@@ -171,6 +188,8 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
                 else:
                     note = run_line(rec)
                 logger.info(f"[{done}/{len(tasks)} {time.perf_counter() - t0:.0f} s] {note}")
+    profile["runs_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
     if skipped:
         logger.error(f"[reproduce] {skipped} runs not attempted: {unprepared} instance(s) could "
                      f"not be prepared")
@@ -181,4 +200,5 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
         write_cards(load(results), cards)
         logger.info(f"[reproduce] wrote the dataset cards in {cards}")
     logger.info(f"[reproduce] wrote {leaderboard}")
+    profile["render_s"] = time.perf_counter() - t0
     return {"kept": kept, "run": len(tasks), "failed": failed}

@@ -94,6 +94,10 @@ def main(reply_fd: int) -> None:
         t0, c0 = time.perf_counter(), time.process_time()
         fitted = method.fit(train)
         timings["fit_s"], timings["fit_cpu_s"] = time.perf_counter() - t0, time.process_time() - c0
+        stages = getattr(method, "stage_seconds_", None)        # optional: the fit's own stages
+        if isinstance(stages, dict):
+            timings.update({f"stage_{k}_s": v for k, v in list(stages.items())[:8]
+                            if isinstance(k, str) and isinstance(v, (int, float))})
         if fitted is not method:
             raise TypeError("fit() must return self")
         stage = "predict"

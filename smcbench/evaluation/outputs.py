@@ -8,6 +8,7 @@ an :class:`OutputError` whose message names the rule.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -18,6 +19,9 @@ from . import wire
 
 #: tolerance on sum(exp(log_proba)) - 1 per query
 NORMALISATION_TOL = 1e-4
+#: the names a method's own fit stages may be timed under (``stage_seconds_``, e.g. the
+#: baselines' ``stage_states_s``, ``stage_graph_s``, ``stage_partition_s``)
+TIMED_STAGE = re.compile(r"stage_[a-z]{1,20}_s")
 #: bytes of a reply's JSON header at most (errors, timings, summary_)
 MAX_HEADER = 1 << 20
 #: stages a method's process may report an error at
@@ -139,7 +143,8 @@ def parse_reply(data: bytes, expected: Expected) -> dict[str, Any]:
             raise wire.WireError(f"array {name!r} is not among the outputs")
     timings = meta.get("timings")
     out["timings"] = {k: float(v) for k, v in (timings or {}).items()
-                      if k in ("fit_s", "fit_cpu_s", "predict_s") and isinstance(v, (int, float))
+                      if (k in ("fit_s", "fit_cpu_s", "predict_s") or TIMED_STAGE.fullmatch(str(k)))
+                      and isinstance(v, (int, float))
                       and not isinstance(v, bool) and math.isfinite(v) and v >= 0} \
         if isinstance(timings, dict) else {}
     if meta.get("summary_error"):

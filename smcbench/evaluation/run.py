@@ -11,6 +11,7 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -108,6 +109,8 @@ class Ran:
     block: dict[str, Any]
     expected: Expected | None
     outcome: Any = None
+    #: seconds of the whole sandboxed run, start and teardown included (the profile's stage)
+    sandbox_s: float | None = None
 
 
 def run_one(method: MethodSpec, inst: Instance | Dataset, track: str, seed: int,
@@ -147,14 +150,24 @@ def run_method_on(method: MethodSpec, inst: Instance, track: str, seed: int,
                         cpu_s=float(ev["cpu_limit_s"]) if ev.get("cpu_limit_s") else None,
                         processes=int(ev.get("max_processes") or MAX_PROCESSES),
                         threads=int(ev["threads"]))
+    t0 = time.perf_counter()
     outcome = run_method(job, arrays, run_limits, hide=hidden_folders(inst.dataset, hide),
                          max_reply_bytes=expected.max_reply_bytes(), require_full=require_full)
-    return Ran(method, block, expected, outcome)
+    return Ran(method, block, expected, outcome, sandbox_s=time.perf_counter() - t0)
 
 
 def conclude(ran: Ran, inst: Instance, track: str, seed: int, command: str,
              limits: dict | None) -> dict[str, Any]:
     """Check the reply and score it against the truth (read now, once the method is done)."""
+    t0 = time.perf_counter()
+    rec = _conclude(ran, inst, track, seed, command, limits)
+    rec = dict(rec, timing=dict(rec["timing"], score_s=time.perf_counter() - t0,
+                                **({"sandbox_s": ran.sandbox_s} if ran.sandbox_s is not None else {})))
+    return seal(rec)
+
+
+def _conclude(ran: Ran, inst: Instance, track: str, seed: int, command: str,
+              limits: dict | None) -> dict[str, Any]:
     alpha = _evaluation(inst, limits)["alpha"]
     base = skeleton(ran.block, dataset_block(inst.dataset), track, seed,
                     inst.world.n_contingencies, command)

@@ -15,6 +15,7 @@ import json
 import secrets
 import socket
 import threading
+import time
 from dataclasses import fields
 from typing import Any, Sequence
 
@@ -77,12 +78,15 @@ def prepare_instance(task: dict[str, Any]) -> dict[str, Any]:
     discretisation of its train observations for the baselines' runs
     (:func:`smcbench.states.precompute_states`); return its content hash."""
     spec = spec_from_task(task)
+    t0 = time.perf_counter()
     folder = generate_here(spec, task["seed"])
+    t1 = time.perf_counter()
     precompute_states(open_folder(folder).observations("train"), int(task["seed"]),
                       int(spec.evaluation["threads"]))
     return {"content_sha256": read_manifest(folder)["content_sha256"],
             "pinned": spec.content_sha256.get(str(task["seed"])) or None,
-            "host": socket.gethostname()}
+            "host": socket.gethostname(), "generate_s": t1 - t0,
+            "precompute_s": time.perf_counter() - t1}
 
 
 #: per thread, the last instance a task opened (consecutive tasks on the same instance, as the
@@ -131,6 +135,7 @@ def run_task(task: dict[str, Any]) -> list[dict[str, Any]]:
     """
     host = socket.gethostname()
     spec, seed, private = spec_from_task(task), int(task["seed"]), bool(task.get("private"))
+    load_s = None
     method = MethodSpec(task["method"]["name"], dict(task["method"]["params"]))
     try:
         code = method_code_hash(method.name)
@@ -151,7 +156,10 @@ def run_task(task: dict[str, Any]) -> list[dict[str, Any]]:
         inst = Instance(in_memory(spec, secrets.randbits(63), test_seed=secrets.randbits(63),
                                   observable_only=True))
     else:
+        t0 = time.perf_counter()
         inst = _instance(spec, seed)
+        inst.train, inst.test, inst.queries              # read now: the profile's loading stage
+        load_s = time.perf_counter() - t0
         expected = task.get("content_sha256")
         if expected and inst.dataset.content_sha256 != expected:
             raise TaskError(f"on {host}: dataset {spec.name!r} seed {seed} has content "
@@ -170,6 +178,8 @@ def run_task(task: dict[str, Any]) -> list[dict[str, Any]]:
             rec["dataset"] = dict(rec["dataset"], private_seed=inst.dataset.test_seed,
                                   private_instance_seed=inst.dataset.seed)
             rec = seal(rec)
+        if load_s is not None and not out:           # the task's loading, on its first record
+            rec = seal(dict(rec, timing=dict(rec["timing"], load_s=load_s)))
         out.append(rec)
     return out
 
