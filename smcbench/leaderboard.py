@@ -39,7 +39,7 @@ from .worlds import WORLDS
 BASELINE_ORDER = ("spectral", "markov", "modularity")
 #: datasets of the headline table: the paper's three worlds, the noise control, the challenges
 HEADLINE = ("wall", "objects", "retina", "retina-noise", "wall-lowdata", "wall-unknown-k",
-            "objects-local", "objects-noisy", "retina-naive", "retina-naive-noise")
+            "objects-local", "objects-noisy")
 #: the track a headline column shows (default: known-k)
 HEADLINE_TRACK = {"wall-unknown-k": "unknown-k"}
 HEADLINE_TITLE = "## Headline (known-k track; wall-unknown-k: unknown-k track)"

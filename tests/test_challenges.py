@@ -36,7 +36,6 @@ def test_naive_retina_reads_the_same_light_in_its_own_pixel_order():
 
 
 @pytest.mark.parametrize("naive_name, plain_name, extra, hidden, shape, headline", [
-    ("retina-naive", "retina", {}, "pixel_source", (100,), "pixel_map_score"),
     ("retina-paper", "retina-paper", {"permute_fields": True}, "field_permutation", (4, 25),
      "visual_field_accuracy")])
 def test_naive_retina_hides_its_permutation_and_scores_in_camera_order(
