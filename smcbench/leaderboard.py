@@ -380,7 +380,9 @@ def section_table(name: str, track: str, recs: list[dict],
             + ["NLL (nats)", "bits gained", "fit (s)", "peak MiB", "seeds", "smcbench", "date"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in sec.methods + sec.unranked + sec.refs:
-        fit = [r.timing.get("fit_s") for r in row.ok]
+        # a reference row's time is the evaluator's own, not a method's cost: in the per-run
+        # table only (so that recomputing a reference record leaves this page byte-identical)
+        fit = [] if row in sec.refs else [r.timing.get("fit_s") for r in row.ok]
         mem = [r.timing.get("peak_memory_mb") for r in row.ok]
         versions = md_cell(", ".join(sorted({r.versions["smcbench"] for r in row.recs})))
         date = md_cell(max(r.date for r in row.recs))

@@ -12,6 +12,7 @@ from smcbench.leaderboard import LeaderboardError, load_records, render, write_l
 from smcbench.records import SCHEMA, RecordError, iter_records, seal, validate, write_record
 from smcbench.reproduce import reproduce
 from smcbench.evaluation.references import REFERENCES
+from smcbench.shortcuts import SHORTCUTS
 from smcbench.spec import resolve
 
 from conftest import ROOT, run_main
@@ -50,7 +51,8 @@ def quick_results(tmp_path_factory):
     """The references' records on the quick datasets, one seed, both tracks: synthetic."""
     root = tmp_path_factory.mktemp("lb")
     scores = {"@truth": 1.0, "@state-majority": 0.875, "@chance": 0.01, "@marginal": 0.0,
-              "@simulator": 1.0}
+              "@simulator": 1.0, "@bound-single-reading": 0.95}
+    scores.update({name: 0.02 * (i + 1) for i, name in enumerate(SHORTCUTS)})
     for label in REFERENCES:
         for dataset in QUICK_DATASETS:
             for track in TRACKS:

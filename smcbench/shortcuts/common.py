@@ -14,9 +14,9 @@ import numpy as np
 
 #: train readings a clustering is fitted on (every other reading takes its nearest one's label)
 SUBSAMPLE = 20_000
-#: the number of groups a shortcut assumes on the unknown-k track, by world (a method written
-#: for this benchmark may assume as much); other worlds: one group
-DEFAULT_K = {"wall": 15, "objects": 4}
+#: the number of groups a shortcut assumes on the unknown-k track, by the body's form (a method
+#: written for this benchmark may assume as much of the paper's worlds); other forms: one group
+DEFAULT_K = {"continuous": 15, "patches": 4}
 
 
 @dataclass(frozen=True)
@@ -31,15 +31,18 @@ class Given:
     seed: int
 
     @property
-    def world(self) -> str:
-        return str(self.description.get("world", ""))
+    def form(self) -> str:
+        """The body's form as its description states it (:func:`smcbench.states.sensorimotor_form`):
+        what decides which shortcut applies, never the world's name."""
+        from ..states import sensorimotor_form
+        return sensorimotor_form(dict(self.description))
 
     @property
     def k(self) -> int:
-        """The number of groups: the known-k track's, else the world's usual count."""
+        """The number of groups: the known-k track's, else the usual count of the body's form."""
         if self.n_contingencies:
             return int(self.n_contingencies)
-        return DEFAULT_K.get(self.world, 1)
+        return DEFAULT_K.get(self.form, 1)
 
 
 def rng_for(seed: int, tag: int) -> np.random.Generator:

@@ -158,8 +158,8 @@ def retina_lookup(given: Given) -> tuple[np.ndarray, float] | None:
 def lookup(given: Given) -> dict[str, Any]:
     """``@shortcut-lookup``: every query looked up in the observations given; one label."""
     out: dict[str, Any] = unlabelled(given)
-    found = {"wall": wall_lookup, "objects": objects_lookup,
-             "retina": retina_lookup}.get(given.world, lambda g: None)(given)
+    found = {"continuous": wall_lookup, "patches": objects_lookup, "fields": retina_lookup,
+             "pixels": retina_lookup}.get(given.form, lambda g: None)(given)
     if found is not None and len(given.queries):
         out["log_proba"], hit = found
         out["summary"] = {"lookup_hit_rate": hit}
