@@ -42,10 +42,15 @@ class ClonedHMM:
     episode is ignored), episodes contiguous.  ``pseudocount`` is added to every stored block
     entry at each M-step (smoothing among observed triples); EM stops after ``n_iter``
     iterations or when the train log-likelihood per step improves by less than ``tol``.
+    EM starts from blocks of Gamma(``init_concentration``) entries (rows then normalised): a
+    small concentration makes each clone's start nearly deterministic, so a clone's identity
+    survives a long aliased stretch (uniform-like random blocks mix it away within a few steps
+    and EM then stalls at the clone-free solution).
     """
 
     def __init__(self, n_symbols: int, n_actions: int, n_clones: int = 10,
-                 pseudocount: float = 1e-3, n_iter: int = 50, tol: float = 1e-4, seed: int = 0):
+                 pseudocount: float = 1e-3, n_iter: int = 50, tol: float = 1e-4,
+                 init_concentration: float = 0.1, seed: int = 0):
         for name, value, low in (("n_symbols", n_symbols, 1), ("n_actions", n_actions, 1),
                                  ("n_clones", n_clones, 1), ("n_iter", n_iter, 0)):
             if not isinstance(value, (int, np.integer)) or value < low:
@@ -53,7 +58,10 @@ class ClonedHMM:
         if not pseudocount >= 0:
             raise ValueError(f"pseudocount must be >= 0, got {pseudocount!r}")
         self.n_symbols, self.n_actions, self.n_clones = int(n_symbols), int(n_actions), int(n_clones)
+        if not init_concentration > 0:
+            raise ValueError(f"init_concentration must be > 0, got {init_concentration!r}")
         self.pseudocount, self.n_iter, self.tol, self.seed = pseudocount, int(n_iter), tol, seed
+        self.init_concentration = init_concentration
 
     # -- triples and blocks ----------------------------------------------------------------------
     def _keys(self, x: np.ndarray, a: np.ndarray, x_next: np.ndarray) -> np.ndarray:
@@ -152,7 +160,7 @@ class ClonedHMM:
         self.identity_id_ = self.uniform_id_ + 1
         rng = np.random.default_rng(self.seed)
         C = self.n_clones
-        self.blocks_ = self._normalise(rng.random((K, C, C)) + 1e-2)
+        self.blocks_ = self._normalise(rng.gamma(self.init_concentration, size=(K, C, C)) + 1e-12)
         self.backoff_ = np.full((len(self.pair_keys_), C, C), 1.0 / C)
         ids = self._step_blocks(x, a, rows, valid)
         n_steps = max(int(valid.sum()), 1)
