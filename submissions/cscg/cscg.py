@@ -41,6 +41,19 @@ def body_form(description: dict) -> str:
     return "patches"
 
 
+def decorrelation_lag(motor: np.ndarray, episode: np.ndarray, threshold: float,
+                      max_lag: int) -> int:
+    """First lag whose within-episode autocorrelation of the motor is below ``threshold``
+    (``max_lag`` if none is)."""
+    m = np.asarray(motor, dtype=np.float64).reshape(len(motor), -1)
+    m = (m - m.mean(axis=0)) / np.maximum(m.std(axis=0), 1e-12)
+    for lag in range(1, max_lag + 1):
+        same = episode[lag:] == episode[:-lag]
+        if same.sum() < 2 or float(np.mean(m[:-lag][same] * m[lag:][same])) < threshold:
+            return lag
+    return max_lag
+
+
 class CSCG:
     """Action-conditioned cloned HMM, EM-learned; contingencies = spectral groups of its clones.
 
@@ -188,6 +201,7 @@ class CSCG:
         self.train_context_ = self._context(m)
         self.train_reading_ = np.asarray(obs.sensor, dtype=np.float64).reshape(len(obs), -1)[:, 0]
         self.train_episode_ = np.asarray(obs.episode)
+        self.train_motor_ = m
 
     def _outcome_table(self, groups: np.ndarray, ctx: np.ndarray, out: np.ndarray,
                        n_out: int) -> np.ndarray:
@@ -197,37 +211,63 @@ class CSCG:
         return np.bincount(idx.ravel(), weights=groups.ravel(),
                            minlength=k * B * n_out).reshape(k, B, n_out)
 
-    def _choose_alpha(self, out: np.ndarray, n_out: int) -> float:
-        """Additive smoothing chosen on train alone: held-out log-likelihood over 5 contiguous
-        blocks, each predicted from the others."""
-        n = len(out)
+    def _predict_table(self, groups: np.ndarray, ctx: np.ndarray, out: np.ndarray, n_out: int,
+                       alpha: float) -> tuple[np.ndarray, np.ndarray]:
+        """Smoothed outcome laws per group and motor bin ``(k, B, n_out)``, and pooled over
+        groups ``(B, n_out)`` (the motor bin alone)."""
+        tab = self._outcome_table(groups, ctx, out, n_out)
+        pooled = tab.sum(axis=0)
+        return ((tab + alpha) / (tab.sum(axis=2, keepdims=True) + alpha * n_out),
+                (pooled + alpha) / (pooled.sum(axis=1, keepdims=True) + alpha * n_out))
+
+    def _choose_smoothing(self, out: np.ndarray, n_out: int) -> tuple[float, float]:
+        """Additive smoothing ``alpha`` and the weight ``w`` of the motor-bin-only law in the
+        mixture, chosen on train alone, on pairs that look like queries: the group posterior
+        of step t asked about the reading of step t + L of its episode (L: the lag at which the
+        motor's autocorrelation falls below 1/2, so the angle is an unrelated one); held-out
+        log-likelihood over 5 contiguous blocks of pairs, each predicted from the others.
+        Same-step pairs would reward overconfidence: a step's posterior has seen its own
+        reading, a query's outcome has not been seen.  ``w`` > 0 hedges against groups that
+        are confidently wrong."""
+        ep = self.train_episode_
+        lag = decorrelation_lag(self.train_motor_, ep, 0.5, 200)
+        src = np.flatnonzero(ep[lag:] == ep[:-lag])
+        dst = src + lag
+        n = len(src)
+        if n < 10:
+            return 1.0, 0.5
         block = np.minimum(np.arange(n) * 5 // n, 4)
-        alphas = 10.0 ** np.arange(-3, 2.5, 0.5)
-        score = np.zeros(len(alphas))
+        alphas = 10.0 ** np.arange(-4, 3.5, 0.5)
+        weights = np.array([0.0, 0.05, 0.1, 0.25, 0.5, 0.75, 1.0])
+        score = np.zeros((len(alphas), len(weights)))
         for b in range(5):
-            tab = self._outcome_table(self.train_groups_[block != b], self.train_context_[block != b],
-                                      out[block != b], n_out)
-            held = block == b
+            fit, held = src[block != b], block == b
+            g, ctx, o = self.train_groups_[src[held]], self.train_context_[dst[held]], out[dst[held]]
             for i, alpha in enumerate(alphas):
-                p = (tab + alpha) / (tab.sum(axis=2, keepdims=True) + alpha * n_out)
-                q = np.einsum("nk,nko->no", self.train_groups_[held],
-                              p[:, self.train_context_[held]].transpose(1, 0, 2))
-                score[i] += np.log(q[np.arange(held.sum()), out[held]]).sum()
-        return float(alphas[int(score.argmax())])
+                p, pooled = self._predict_table(self.train_groups_[fit], self.train_context_[fit],
+                                                out[fit], n_out, alpha)
+                q_group = np.einsum("nk,nk->n", g, p[:, ctx, o].T)
+                q = (1 - weights[:, None]) * q_group[None] + weights[:, None] * pooled[ctx, o][None]
+                score[i] += np.log(np.maximum(q, 1e-300)).sum(axis=1)
+        i, j = np.unravel_index(int(score.argmax()), score.shape)
+        return float(alphas[i]), float(weights[j])
 
     def _wall_log_proba(self, queries: smcbench.Queries) -> np.ndarray:
-        """Mixture over the step's group posterior of each group's outcome law at theta*."""
+        """Each group's outcome law at theta* mixed by the step's group posterior, hedged with
+        the motor-bin-only law (weights chosen on train)."""
         if getattr(self, "last_groups_", None) is None:
             raise ValueError("CSCG.predict_log_proba needs predict() on the test split first")
         n_out = int(queries.n_outcomes)
         edges = np.asarray(queries.alphabet["outcome_edges"], dtype=np.float64)
         out = np.clip(np.searchsorted(edges, self.train_reading_, side="right") - 1, 0, n_out - 1)
-        self.alpha_ = self._choose_alpha(out, n_out)
-        tab = self._outcome_table(self.train_groups_, self.train_context_, out, n_out)
-        p = (tab + self.alpha_) / (tab.sum(axis=2, keepdims=True) + self.alpha_ * n_out)
+        self.alpha_, self.pooled_weight_ = self._choose_smoothing(out, n_out)
+        self.summary_.update(alpha=self.alpha_, pooled_weight=self.pooled_weight_)
+        p, pooled = self._predict_table(self.train_groups_, self.train_context_, out, n_out,
+                                        self.alpha_)
         g = self.last_groups_[np.asarray(queries.step)]
         ctx = self._context(np.asarray(queries.target)[:, 0])
         q = np.einsum("nk,nko->no", g, p[:, ctx].transpose(1, 0, 2))
+        q = (1 - self.pooled_weight_) * q + self.pooled_weight_ * pooled[ctx]
         return np.log(np.maximum(q, 1e-300))
 
     def _check_params(self) -> None:
