@@ -75,14 +75,21 @@ def test_likelihood_rewards_the_right_partition(name, over, label):
     assert nll["one group"] > nll["truth"] and nll["singletons"] > nll["truth"], nll
 
 
-def test_environment_predictability_vanishes_on_noise():
+@pytest.mark.parametrize("suffix", ["", "-paper"])
+def test_environment_predictability_vanishes_on_noise(suffix):
     vals = {}
     for name in ("retina", "retina-noise"):
-        spec = resolve(name, {"train_scenes": 60, "test_scenes": 40, "n_queries": 500})
+        spec = resolve(name + suffix, {"train_scenes": 60, "test_scenes": 40, "n_queries": 500})
         ds = in_memory(spec, 0)
+        w = ds.world
+        if w.body_hidden:   # the true map in the agent's own pixel order
+            true = {"pixel_map": w.map_to_agent(w.pixel_map(), ds.truth("train").setup["pixel_source"])}
+        else:
+            true = {"visual_field_map": w.visual_field_map()}
         m = score(Instance(ds), {"labels_train": np.zeros(len(ds.observations("train")), np.int64),
-                       "labels_test": np.zeros(len(ds.observations("test")), np.int64),
-                       "visual_field_map": ds.world.visual_field_map()}, 0.5)
+                                 "labels_test": np.zeros(len(ds.observations("test")), np.int64),
+                                 **true}, 0.5)
+        assert m["pixel_map_score"] == 1.0
         vals[name] = m["env_predictability_bits"]
     assert vals["retina"] > 0.2 and vals["retina-noise"] < 0.05, vals
 
@@ -105,9 +112,12 @@ def test_heldout_alpha_removes_the_fixed_alpha_artefact_on_little_data():
     """With 10k steps some walls are never seen in training: a fixed alpha of 0.5 made random
     labels gain more than a bit over the marginal (thin counts = flatter predictions); alpha
     chosen per model on held-out train blocks leaves random labels near zero and the truth far
-    above them."""
+    above them.  Measured on the paper's flat wall with wall-lowdata's sizes (wall-lowdata v1)."""
     from smcbench.evaluation.references import reference_outputs
-    spec = resolve("wall-lowdata", {"test_steps": 20_000, "n_queries": 4000})
+    lowdata = resolve("wall-lowdata").params
+    spec = resolve("wall-paper", {"train_steps": lowdata["train_steps"],
+                                  "episode_steps": lowdata["episode_steps"],
+                                  "test_steps": 20_000, "n_queries": 4000})
     ds = in_memory(spec, 0)
     fixed, tuned = {}, {}
     for ref in ("@truth", "@chance"):
