@@ -1,15 +1,19 @@
 """The evaluator's own reference rows: outputs computed here, scored like a method's.
 
 * ``@truth`` — the hidden truth in the output format;
-* ``@oracle`` — the best partition of the baselines' own discretisation, chosen with the truth
-  (each discrete state takes the majority truth label of its train steps): it shows how much
-  room a dataset leaves to a method built on that discretisation;
+* ``@state-majority`` — the best labelling of the baselines' discretisation by majority vote
+  with the truth (each discrete state takes the majority truth label of its train steps): what
+  labelling those states one by one can reach; not a bound (a method using time or context
+  can beat it);
 * ``@chance`` — uniformly random labels (and map) of the known number of contingencies;
 * ``@marginal`` — outputs that say nothing (one contingency), the prediction baseline;
 * ``@shortcut-*`` — the shortcut suite (:mod:`smcbench.shortcuts`): methods that by
   construction cannot discover contingencies, given exactly what a method is given;
 * ``@bound-single-reading`` — each step's Bayes-optimal label from its own reading alone
   (:meth:`smcbench.worlds.base.World.single_reading_bound`; where a world has none, the truth).
+* ``@simulator`` — the world's own predictive distribution of each query's outcome given the
+  hidden state (:meth:`World.simulator_log_proba`): the entropy floor of the prediction task,
+  so ``@marginal`` and ``@simulator`` bound every method's bits gained.
 
 Each world says what these are in its own terms (:class:`smcbench.worlds.base.World`).
 """
@@ -25,9 +29,20 @@ from .instance import Instance
 
 #: the single-reading bound row
 BOUND_SINGLE_READING = "@bound-single-reading"
-REFERENCES = ("@truth", "@oracle", "@chance", "@marginal", *SHORTCUTS, BOUND_SINGLE_READING)
+REFERENCES = ("@truth", "@state-majority", "@chance", "@marginal", "@simulator",
+              *SHORTCUTS, BOUND_SINGLE_READING)
+#: reference rows that were renamed, and their current names
+RENAMED = {"@oracle": "@state-majority"}
 #: the @chance row's stream, spawned from the evaluation seed
 CHANCE_STREAM = 0xC4A2CE
+
+
+def check_reference_name(name: str) -> None:
+    """Refuse a reference row's former name with a one-line :class:`MethodError` naming the row
+    that replaced it (``@oracle`` was not an upper bound, so it is no longer called one)."""
+    if name in RENAMED:
+        raise MethodError(f"reference {name!r} is now {RENAMED[name]!r} (the baselines' "
+                          f"discretisation labelled by majority vote with the truth; not a bound)")
 
 
 def reference_outputs(name: str, inst: Instance, seed: int,
@@ -49,15 +64,23 @@ def reference_outputs(name: str, inst: Instance, seed: int,
         out = single_reading_outputs(inst)
     elif name == "@truth":
         out = world.truth_outputs(inst.train_truth.steps, inst.test_truth.steps, n_train, n_test)
-    elif name == "@oracle":
+    elif name == "@state-majority":
         from threadpoolctl import threadpool_limits
         with threadpool_limits(1):
-            out = world.oracle_outputs(inst.train, inst.test, inst.train_truth.steps, seed)
+            out = world.state_majority_outputs(inst.train, inst.test, inst.train_truth.steps, seed)
     elif name == "@chance":
         out = world.chance_outputs(np.random.default_rng([seed, CHANCE_STREAM]), n_train, n_test)
     elif name == "@marginal":
         out = world.structure_free_outputs(n_train, n_test)
+    elif name == "@simulator":
+        lp = world.simulator_log_proba(inst.test_truth.setup, inst.queries, inst.view[1],
+                                       inst.test_truth)
+        if lp is None:
+            raise MethodError(f"world {world.name!r} gives no simulator predictive distribution")
+        out = dict(world.structure_free_outputs(n_train, n_test), log_proba=np.asarray(lp),
+                   predictor="the world's simulator")
     else:
+        check_reference_name(name)
         raise MethodError(f"unknown reference {name!r} (known: {', '.join(REFERENCES)})")
     out = dict(out)
     out["labels_train"] = np.asarray(out["labels_train"], np.int64)
