@@ -62,14 +62,15 @@ class CSCG:
     ``local_step`` (patches: the largest displacement coordinate kept as its own action),
     ``n_iter`` / ``tol`` / ``pseudocount`` of EM, ``k_max`` of the unknown-k eigengap,
     ``context_bins`` motor bins of the wall's outcome model, ``fit_sample`` rows of the
-    patch codebook's k-means.
+    patch codebook's k-means; ``own_predictor`` False leaves the wall's queries to the
+    predictor the labels imply.
     """
 
     def __init__(self, *, seed: int = 0, n_contingencies: int | None = None,
                  n_symbols: int = 430, n_clones: int = 3, n_action_bins: int = 4,
                  local_step: int = 3, n_iter: int = 40, tol: float = 1e-4,
                  pseudocount: float = 1e-3, k_max: int = 60, context_bins: int = 20,
-                 fit_sample: int = 100_000):
+                 fit_sample: int = 100_000, own_predictor: bool = True):
         self.seed = seed
         self.n_contingencies = n_contingencies
         self.n_symbols = n_symbols
@@ -82,6 +83,7 @@ class CSCG:
         self.k_max = k_max
         self.context_bins = context_bins
         self.fit_sample = fit_sample
+        self.own_predictor = own_predictor
 
     # -- discretisation -------------------------------------------------------------------------
     def _symbols(self, obs: smcbench.Observations) -> np.ndarray:
@@ -157,7 +159,8 @@ class CSCG:
     def predict_log_proba(self):
         """Wall: the queries' outcome distribution (see the module docstring); elsewhere None,
         so the evaluator scores the predictor the labels imply."""
-        return self._wall_log_proba if getattr(self, "form_", None) == "continuous" else None
+        wall = getattr(self, "form_", None) == "continuous"
+        return self._wall_log_proba if wall and self.own_predictor else None
 
     # -- partition -------------------------------------------------------------------------------
     def _partition_clones(self) -> None:
