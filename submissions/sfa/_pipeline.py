@@ -1,0 +1,137 @@
+"""The paper's states and transition graph, for a submission that partitions that graph.
+
+This file is copied, byte for byte, into each graph submission's folder (``infomap``, ``pcca``,
+``sr``): the evaluator hashes a method's file and its ``_*.py`` siblings, so a submission folder
+must hold all of its code (a test keeps the copies identical).  It uses only the public toolkit
+(:mod:`smcbench.states`, :mod:`smcbench.graph`) and follows the form of the agent's body as its
+description states it, exactly as the paper's baselines do:
+
+* continuous motor, no command set (the wall) — k-means states of standardised (sensor, motor)
+  (K = 430, as in the paper) and the row-normalised counts of consecutive steps, ``T``;
+* discrete moves, patch readings (the objects) — exact patch states of the first scene and the
+  recurrence frequency, over scenes, of its differential transitions; states never seen in the
+  first scene go to the least recurrent group (the first scene's background);
+* receptive fields with a saccade set (the retina) — no state graph: the toolkit's visual-field
+  map from a K = 10 codebook shared by the fields, and one contingency.
+
+A subclass supplies :meth:`GraphPipeline.partition`, one group id per state of ``T``.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+import smcbench
+from smcbench import graph
+from smcbench.states import KMeansStates, PatchStates, encode_fields, field_codebook, sensorimotor_features
+
+
+def sensorimotor_form(description: dict) -> str:
+    """``"fields"`` (receptive fields listed), ``"continuous"`` (no command set), else
+    ``"patches"`` (discrete displacements between sensor positions)."""
+    if description.get("fields") is not None:
+        return "fields"
+    if description.get("commands") is None:
+        return "continuous"
+    return "patches"
+
+
+def saccade_ids(obs: smcbench.Observations, i: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, int]:
+    """The saccade of each transition ``i -> j`` as an index into the description's command
+    list (commands given as vectors), or the command itself where commands are ids."""
+    listed = obs.description.get("commands")
+    command = obs.command[j].reshape(len(j), -1)
+    listed_arr = np.asarray(listed) if isinstance(listed, (list, tuple)) else None
+    if listed_arr is not None and listed_arr.ndim == 2 and listed_arr.shape[1] == command.shape[1]:
+        ids = np.all(command[:, None, :] == listed_arr[None], axis=2).argmax(axis=1)
+        return ids.astype(np.int64), len(listed_arr)
+    ids = command[:, 0].astype(np.int64)
+    n = len(listed_arr) if listed_arr is not None else int(ids.max()) + 1
+    return ids, n
+
+
+class GraphPipeline:
+    """States, ``T``, a partition of the states, labels per step.
+
+    ``fit`` learns ``transition_matrix_`` (continuous form: row-stochastic; patches: per-scene
+    recurrence frequency, not row-stochastic), ``partition_`` and ``summary_``.
+    """
+
+    def __init__(self, *, seed: int = 0, n_contingencies: int | None = None,
+                 n_states: int = 430, salient: float = 1.0, n_codes: int = 10):
+        if not isinstance(n_states, int) or n_states < 2:
+            raise ValueError(f"n_states must be an integer >= 2, got {n_states!r}")
+        if n_contingencies is not None and (not isinstance(n_contingencies, int) or n_contingencies < 1):
+            raise ValueError(f"n_contingencies must be a positive integer or None, got {n_contingencies!r}")
+        self.seed = seed
+        self.n_contingencies = n_contingencies
+        self.n_states = n_states
+        self.salient = salient
+        self.n_codes = n_codes
+
+    # -- the rule that differs between submissions --------------------------------------------------
+    def partition(self, transitions: sp.csr_matrix) -> np.ndarray:
+        """One group id (0..k-1) per state of the transition matrix; set ``self.info_``."""
+        raise NotImplementedError(f"{type(self).__name__} must define partition()")
+
+    # -- protocol -----------------------------------------------------------------------------------
+    def fit(self, obs: smcbench.Observations) -> "GraphPipeline":
+        """Discretise the train split, build ``T`` and partition its states."""
+        self.form_ = sensorimotor_form(obs.description)
+        self.info_: dict = {}
+        if self.form_ == "continuous":
+            self._fit_continuous(obs)
+        elif self.form_ == "patches":
+            self._fit_patches(obs)
+        else:
+            self._fit_fields(obs)
+        self.summary_ = {"n_states": int(len(self.partition_)),
+                         "n_subgraphs": int(self.partition_.max()) + 1, **self.info_}
+        return self
+
+    def predict(self, obs: smcbench.Observations) -> np.ndarray:
+        """The group of each step's state (unseen states: the fallback group)."""
+        if self.form_ == "continuous":
+            states = self.states_model_.transform(sensorimotor_features(obs))
+        elif self.form_ == "patches":
+            states = self.states_model_.transform(obs.sensor)
+        else:
+            return np.zeros(len(obs), dtype=np.int64)
+        return graph.labels_from_partition(states, self.partition_, self.fallback_)
+
+    def visual_field_map(self) -> np.ndarray:
+        """The toolkit's visual-field map (retina only)."""
+        return self.visual_field_map_
+
+    # -- forms --------------------------------------------------------------------------------------
+    def _fit_continuous(self, obs: smcbench.Observations) -> None:
+        model = KMeansStates(self.n_states, seed=self.seed).fit(sensorimotor_features(obs))
+        counts = graph.transition_counts(model.states_, obs.episode, self.n_states)
+        self.transition_matrix_ = graph.row_normalize(counts)
+        self.states_model_ = model
+        self.partition_ = np.asarray(self.partition(self.transition_matrix_), dtype=np.int64)
+        self.fallback_ = int(np.bincount(self.partition_[model.states_]).argmax())
+
+    def _fit_patches(self, obs: smcbench.Observations) -> None:
+        first = obs.episode == obs.episode[0]
+        model = PatchStates(salient=self.salient).fit(obs.sensor[first])
+        states = model.transform(obs.sensor)
+        recur, presence = graph.recurrence_counts(states, obs.motor, obs.episode, model.n_states)
+        n_scenes = np.unique(obs.episode).size
+        self.transition_matrix_ = (recur / n_scenes).tocsr()
+        self.states_model_ = model
+        self.partition_ = np.asarray(self.partition(self.transition_matrix_), dtype=np.int64)
+        k = int(self.partition_.max()) + 1
+        mean_presence = np.bincount(self.partition_, weights=presence, minlength=k) / \
+            np.maximum(np.bincount(self.partition_, minlength=k), 1)
+        self.fallback_ = int(mean_presence.argmin())
+
+    def _fit_fields(self, obs: smcbench.Observations) -> None:
+        self.codebook_ = field_codebook(obs, self.n_codes, seed=self.seed)
+        codes = encode_fields(obs, self.codebook_)
+        i, j = obs.transitions()
+        sacc, n_saccades = saccade_ids(obs, i, j)
+        pairs = np.stack([codes[i], codes[j]], axis=1)
+        self.visual_field_map_, self.field_information_ = graph.visual_field_map(pairs, sacc, n_saccades)
+        self.partition_ = np.zeros(1, np.int64)
+        self.fallback_ = 0
