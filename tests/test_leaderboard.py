@@ -21,6 +21,7 @@ from conftest import ROOT, run_main
 QUICK_DATASETS = ("wall", "objects", "retina", "retina-noise", "wall-sweep-0.1", "wall-sweep-1")
 #: every metric any world's table reads (each record carries them all)
 METRICS = ("ari", "ami", "nll_nats", "bits_gained", "n_excluded", "visual_field_accuracy",
+           "pixel_map_score", "balanced_recovery", "ari_objects", "balanced_accuracy",
            "env_predictability_bits")
 
 
@@ -48,7 +49,7 @@ def synthetic_record(dataset: str, label: str, track: str, seed: int, score: flo
 def quick_results(tmp_path_factory):
     """The references' records on the quick datasets, one seed, both tracks: synthetic."""
     root = tmp_path_factory.mktemp("lb")
-    scores = {"@truth": 1.0, "@oracle": 0.875, "@chance": 0.01, "@marginal": 0.0}
+    scores = {"@truth": 1.0, "@state-majority": 0.875, "@chance": 0.01, "@marginal": 0.0}
     for label in REFERENCES:
         for dataset in QUICK_DATASETS:
             for track in TRACKS:
@@ -82,7 +83,7 @@ def test_same_records_give_the_same_bytes(quick_results, tmp_path):
     b = write_leaderboard(quick_results / "results", tmp_path / "b.md", variants=True)
     assert a == b and "## wall — known-k" in a and "*@truth* (reference)" in a
     assert "## Difficulty sweep" in a and "| @truth |" in a
-    assert "| *@oracle* | 0.875 | 0.875 | 0.875 | 0.875 |" in a          # the records' scores
+    assert "| *@state-majority* | 0.875 | 0.875 | 0.875 | 0.875 |" in a          # the records' scores
     shuffled = [rec for _, rec in reversed(load_records(quick_results / "results", variants=True))]
     assert render(shuffled) + "\n" == a                   # the order of the files plays no part
 
@@ -135,6 +136,41 @@ def test_leaderboard_refuses_untrustworthy_records_naming_the_file(quick_results
                             "--out", str(tmp_path / "lb.md"))
     assert code == 1 and str(path) in err and err.count("\n") == 1
     assert not (tmp_path / "lb.md").exists()
+
+
+def test_a_record_of_an_older_dataset_version_is_refused_and_not_kept(tmp_path, capsys):
+    """objects v2 keeps v1's data but scores it otherwise: a v1 record, even on identical content,
+    is stale. The leaderboard refuses it naming the dataset and both versions; ``evaluate`` and
+    ``reproduce`` do not keep it (:func:`is_current` with the spec's version)."""
+    from smcbench.records import is_current
+    spec = resolve("objects")
+    assert spec.version == "2"
+    results = tmp_path / "results"
+    old = synthetic_record("objects", "@truth", "known-k", 0, score=1.0)
+    old["dataset"]["version"] = "1"
+    path = write_record(results, seal(old))
+    with pytest.raises(LeaderboardError, match=r"dataset 'objects' version '1' differs from the "
+                                               r"spec's version '2'") as exc:
+        load_records(results, variants=True)
+    assert str(path) in str(exc.value)
+    code, _, err = run_main(capsys, "leaderboard", "--variants", "--results", str(results),
+                            "--out", str(tmp_path / "lb.md"))
+    assert code == 1 and "version '1' differs from the spec's version '2'" in err
+    assert err.count("\n") == 1 and not (tmp_path / "lb.md").exists()
+    code_hash, content = old["method"]["code_sha256"], old["dataset"]["content_sha256"]
+    overrides = old["dataset"]["overrides"]
+    assert is_current(path, code_hash, content, overrides)           # by code and data alone
+    assert not is_current(path, code_hash, content, overrides, spec.version)
+    assert is_current(path, code_hash, content, overrides, "1")
+
+
+def test_a_record_of_a_renamed_reference_row_is_refused(tmp_path):
+    results = tmp_path / "results"
+    path = write_record(results, synthetic_record("wall", "@oracle", "known-k", 0, score=0.9))
+    with pytest.raises(LeaderboardError, match="record of reference '@oracle', now "
+                                               "'@state-majority' \\(rerun it\\)") as exc:
+        load_records(results, variants=True)
+    assert str(path) in str(exc.value)
 
 
 def test_standard_leaderboard_refuses_quick_variants(quick_results):
