@@ -12,7 +12,11 @@ description states it, exactly as the paper's baselines do:
   recurrence frequency, over scenes, of its differential transitions; states never seen in the
   first scene go to the least recurrent group (the first scene's background);
 * receptive fields with a saccade set (the retina) — no state graph: the toolkit's visual-field
-  map from a K = 10 codebook shared by the fields, and one contingency.
+  map from a K = 10 codebook shared by the fields, and one contingency;
+* pixels and command ids only (the retina with a hidden body) — no state graph either: per
+  command id, each sensor after a saccade takes as its source the sensor before it that it
+  correlates with best, where that correlation is nearer a perfect copy than two different scene
+  points reach (the paper's baselines do the same), and one contingency.
 
 A subclass supplies :meth:`GraphPipeline.partition`, one group id per state of ``T``.
 """
@@ -27,10 +31,13 @@ from smcbench.states import KMeansStates, PatchStates, encode_fields, field_code
 
 
 def sensorimotor_form(description: dict) -> str:
-    """``"fields"`` (receptive fields listed), ``"continuous"`` (no command set), else
+    """``"fields"`` (receptive fields listed), ``"pixels"`` (command ids and pixels only),
+    ``"continuous"`` (no command set), else
     ``"patches"`` (discrete displacements between sensor positions)."""
     if description.get("fields") is not None:
         return "fields"
+    if description.get("commands") is None and description.get("n_commands") is not None:
+        return "pixels"
     if description.get("commands") is None:
         return "continuous"
     return "patches"
@@ -83,8 +90,10 @@ class GraphPipeline:
             self._fit_continuous(obs)
         elif self.form_ == "patches":
             self._fit_patches(obs)
-        else:
+        elif self.form_ == "fields":
             self._fit_fields(obs)
+        else:
+            self._fit_pixels(obs)
         self.summary_ = {"n_states": int(len(self.partition_)),
                          "n_subgraphs": int(self.partition_.max()) + 1, **self.info_}
         return self
@@ -100,8 +109,12 @@ class GraphPipeline:
         return graph.labels_from_partition(states, self.partition_, self.fallback_)
 
     def visual_field_map(self) -> np.ndarray:
-        """The toolkit's visual-field map (retina only)."""
+        """The toolkit's visual-field map (retina with fields only)."""
         return self.visual_field_map_
+
+    def pixel_map(self) -> np.ndarray:
+        """Each sensor's source per command id (retina with pixels only)."""
+        return self.pixel_map_
 
     # -- forms --------------------------------------------------------------------------------------
     def _fit_continuous(self, obs: smcbench.Observations) -> None:
@@ -135,3 +148,39 @@ class GraphPipeline:
         self.visual_field_map_, self.field_information_ = graph.visual_field_map(pairs, sacc, n_saccades)
         self.partition_ = np.zeros(1, np.int64)
         self.fallback_ = 0
+
+    def _fit_pixels(self, obs: smcbench.Observations) -> None:
+        ids = np.asarray(obs.command)[:, 0].astype(np.int64)
+        self.pixel_map_ = pixel_source_map(obs.sensor, ids, *obs.transitions(),
+                                           int(obs.description["n_commands"]))
+        self.partition_ = np.zeros(1, np.int64)
+        self.fallback_ = 0
+
+
+def standardized(x: np.ndarray) -> np.ndarray:
+    """Columns of ``x`` with mean 0 and variance 1 (constant columns stay 0)."""
+    x = np.asarray(x, np.float64)
+    sd = x.std(axis=0)
+    return (x - x.mean(axis=0)) / np.where(sd > 0, sd, 1.0)
+
+
+def pixel_source_map(sensor: np.ndarray, ids: np.ndarray, before: np.ndarray, after: np.ndarray,
+                     n_commands: int) -> np.ndarray:
+    """Per command id (rows), each sensor's best-correlated source sensor before the saccade,
+    or -1 where that correlation is below halfway between 1 and the highest correlation of
+    two different sensors of one reading."""
+    z = standardized(sensor)
+    same_time = z.T @ z / len(z)
+    np.fill_diagonal(same_time, -np.inf)
+    threshold = (1.0 + float(same_time.max())) / 2 if len(z) > 1 else 1.0
+    out = np.full((n_commands, z.shape[1]), -1, np.int64)
+    q_of = ids[after]
+    for q in range(n_commands):                 # one (n_pixels x n_pixels) product per command
+        sel = q_of == q
+        if sel.sum() < 2:
+            continue
+        a, b = standardized(sensor[before[sel]]), standardized(sensor[after[sel]])
+        corr = b.T @ a / sel.sum()
+        best = corr.argmax(axis=1)
+        out[q] = np.where(corr[np.arange(len(best)), best] > threshold, best, -1)
+    return out

@@ -50,7 +50,7 @@ def schur_basis(vectors: np.ndarray, k: int) -> np.ndarray:
         if np.abs(v.imag).max() > 1e-12:
             parts.append(v.imag)
     Q, R = np.linalg.qr(np.column_stack(parts))
-    keep = np.abs(np.diag(R)) > 1e-10 * np.abs(R[0, 0])       # drop repeated conjugate halves
+    keep = np.abs(np.diag(R)) > 1e-5 * np.abs(R[0, 0])   # drop the constant eigenvector, repeats
     X = Q[:, keep][:, :k]
     return X * np.sign(X[0, 0]) * np.sqrt(n)                     # first column all ones
 

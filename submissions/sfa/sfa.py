@@ -15,7 +15,7 @@ Hyper-parameters chosen on *train* only: ``lags`` and ``degree`` from ``grid`` (
 than ``max_terms`` terms skipped) by SFA's own objective, the Delta value (slowness) of the
 slowest feature on train episodes held out from the fit (the last ``1 / holdout`` of them); in the unknown-k track ``k`` in 2..``k_max`` by
 the silhouette of the k-means on a seeded sample of train steps.  Retina: no stream to slow
-down; the toolkit's visual-field map (see ``_pipeline.py``).
+down; the visual-field or pixel map of ``_pipeline.py``.
 """
 from __future__ import annotations
 
@@ -118,7 +118,7 @@ class SlowFeatures(GraphPipeline):
     def fit(self, obs: smcbench.Observations) -> "SlowFeatures":
         """Choose the embedding on held-out train episodes, fit SFA on all of train, cluster."""
         self.form_ = sensorimotor_form(obs.description)
-        if self.form_ == "fields":
+        if self.form_ in ("fields", "pixels"):
             return super().fit(obs)
         x = sensorimotor_features(obs)
         self.mean_, self.scale_ = x.mean(axis=0), x.std(axis=0)
@@ -136,7 +136,7 @@ class SlowFeatures(GraphPipeline):
 
     def predict(self, obs: smcbench.Observations) -> np.ndarray:
         """The k-means cluster of each step's slow features."""
-        if self.form_ == "fields":
+        if self.form_ in ("fields", "pixels"):
             return super().predict(obs)
         return self.kmeans_.predict(self.slow_features(obs)).astype(np.int64)
 
