@@ -87,7 +87,7 @@ class SlowFeatures(GraphPipeline):
 
     def __init__(self, *, seed: int = 0, n_contingencies: int | None = None, n_slow: int = 1,
                  grid: tuple = GRID, max_terms: int = 300, holdout: int = 5, k_max: int = 40,
-                 sample: int = 5000, n_init: int = 5, **kwargs):
+                 sample: int = 5000, n_init: int = 5, max_fit_steps: int = 200_000, **kwargs):
         super().__init__(seed=seed, n_contingencies=n_contingencies, **kwargs)
         if not (isinstance(n_slow, int) and n_slow >= 1):
             raise ValueError(f"n_slow must be an integer >= 1, got {n_slow!r}")
@@ -96,6 +96,7 @@ class SlowFeatures(GraphPipeline):
         self.n_slow = n_slow
         self.grid = tuple((int(lags), int(deg)) for lags, deg in grid)
         self.max_terms = max_terms
+        self.max_fit_steps = max_fit_steps
         self.holdout = holdout
         self.k_max = k_max
         self.sample = sample
@@ -121,12 +122,17 @@ class SlowFeatures(GraphPipeline):
         if self.form_ in ("fields", "pixels"):
             return super().fit(obs)
         x = sensorimotor_features(obs)
+        episode = np.asarray(obs.episode)
+        if len(x) > self.max_fit_steps:     # the first whole episodes (objects: 1.2M steps x 83)
+            ends = np.r_[np.nonzero(episode[1:] != episode[:-1])[0] + 1, len(x)]
+            cut = int(ends[ends <= self.max_fit_steps].max(initial=self.max_fit_steps))
+            x, episode = x[:cut], episode[:cut]
         self.mean_, self.scale_ = x.mean(axis=0), x.std(axis=0)
         self.scale_[self.scale_ == 0] = 1.0
         x = (x - self.mean_) / self.scale_
-        self.lags_, self.degree_, self.heldout_delta_ = self._choose_embedding(x, obs.episode)
-        X = self._expand(x, obs.episode, self.lags_, self.degree_)
-        self.sfa_ = SFAModel().fit(X, obs.episode, self.n_slow)
+        self.lags_, self.degree_, self.heldout_delta_ = self._choose_embedding(x, episode)
+        X = self._expand(x, episode, self.lags_, self.degree_)
+        self.sfa_ = SFAModel().fit(X, episode, self.n_slow)
         Y = self.sfa_.transform(X)
         self.k_ = self.n_contingencies or self._choose_k(Y)
         self.kmeans_ = KMeans(self.k_, n_init=self.n_init, random_state=self.seed).fit(Y)
