@@ -665,8 +665,26 @@ def records_frame(records: list[dict], keys=None):
     return pd.DataFrame(rows, columns=columns)
 
 
+#: a text cell a spreadsheet would run as a formula: one starting with = + - or a control
+#: character, or with @ unless it is a plain reference row's name (``@truth``, ``@shortcut-time``)
+_FORMULA = re.compile(r"[=+\-\t\r]|@(?![A-Za-z0-9-]*$)")
+
+
+def csv_cell(value: Any) -> Any:
+    """A per-run table value as a CSV cell: empty for no value, ``true``/``false``, numbers as
+    Python writes them, and text a spreadsheet would run as a formula quoted with a leading
+    ``'`` (a submitted record's label or hyper-parameters are anyone's text)."""
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str) and _FORMULA.match(value):
+        return "'" + value
+    return value
+
+
 def runs_csv(records: list[dict], keys=None) -> str:
-    """The per-run table as CSV (empty cell: no value; numbers as Python writes them)."""
+    """The per-run table as CSV (:func:`csv_cell`)."""
     import csv
     import io
     columns, rows = run_table(records, keys)
@@ -674,8 +692,7 @@ def runs_csv(records: list[dict], keys=None) -> str:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(columns)
     for row in rows:
-        w.writerow(["" if v is None else ("true" if v is True else "false" if v is False else v)
-                    for v in row])
+        w.writerow([csv_cell(v) for v in row])
     return buf.getvalue()
 
 

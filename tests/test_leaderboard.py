@@ -197,3 +197,19 @@ def test_records_are_typed_objects_that_round_trip(tmp_path, quick_results):
     bad["seed"] = "zero"
     with pytest.raises(RecordError, match="field 'seed'"):
         Record.from_dict(bad, "x.json")
+
+
+def test_the_per_run_csv_never_hands_a_spreadsheet_a_formula():
+    """A submitted record's label is anyone's text: a cell a spreadsheet would run as a formula
+    is quoted, reference rows' names and numbers are left as they are."""
+    import csv
+    import io
+    from smcbench.leaderboard import csv_cell, runs_csv
+    for text in ('=HYPERLINK("http://evil.example")', "+1+1", "-2+3", "@SUM(A1:A9)", "\t=1", "\r=1"):
+        assert csv_cell(text) == "'" + text
+    for value in ("@truth", "@shortcut-static", "spectral", 1.5, -0.25):
+        assert csv_cell(value) == value
+    assert (csv_cell(None), csv_cell(True), csv_cell(False)) == ("", "true", "false")
+    rec = synthetic_record("wall", '=cmd|" /C calc"!A0', "known-k", 0, score=0.5)
+    rows = list(csv.DictReader(io.StringIO(runs_csv([rec]))))
+    assert rows[0]["method"].startswith("'=") and rows[0]["ari"] == "0.5"
