@@ -364,9 +364,12 @@ def _add_evaluation_commands(sub: Any) -> None:
                        "write one JSON record per (dataset, seed, track).")
     s.add_argument("--method", required=True, metavar="SPEC",
                    help="module:Class, path/to/file.py:Class, an installed entry point "
-                        "(spectral, markov, modularity), or a reference: @truth, @state-majority "
-                        "(the baselines' states labelled by majority vote with the truth; not a "
-                        "bound), @chance, @marginal")
+                        "(spectral, markov, modularity), or a reference row: @truth, "
+                        "@state-majority (the baselines' states labelled by majority vote with "
+                        "the truth; not a bound), @chance, @marginal, @simulator (the world's own "
+                        "predictive distribution), the shortcut suite @shortcut-static, "
+                        "@shortcut-lookup, @shortcut-description, @shortcut-sensor, "
+                        "@shortcut-time, and @bound-single-reading")
     s.add_argument("--dataset", required=True, metavar="NAME", help="standard dataset name or 'all'")
     s.add_argument("--seeds", default="0", help="instance seeds, e.g. 0-4 or 0,3 (default 0)")
     g = s.add_mutually_exclusive_group()
