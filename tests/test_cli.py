@@ -84,12 +84,11 @@ def test_plot_without_matplotlib_names_the_extra_in_one_line(capsys, tmp_path, m
     assert not (tmp_path / "figs").exists()
 
 
-def test_evaluate_help_names_every_reference_row(capsys):
+def test_evaluate_help_names_every_reference_row():
     """The --method help lists every row the evaluator computes itself (written out so that
     building the parser imports no evaluator; this keeps the list in step)."""
     from smcbench.evaluation.references import REFERENCES
-    with pytest.raises(SystemExit):
-        run_main(capsys, "evaluate", "--help")
-    text = " ".join(capsys.readouterr().out.split())
+    evaluate = _commands()["evaluate"]
+    text = next(a.help for a in evaluate._actions if a.dest == "method")
     missing = [name for name in REFERENCES if name not in text]
     assert not missing, missing
