@@ -81,7 +81,7 @@ class SeedCheck:
             out.append(self.shortcut.label)
         if self.bits_margin is not None and self.bits_margin < BITS_MARGIN - 1e-12:
             out.append(self.shortcut_bits.label)
-        return [s for s in out if s]
+        return list(dict.fromkeys(s for s in out if s))
 
 
 @dataclass(frozen=True)
@@ -101,7 +101,9 @@ class Certificate:
         """Every shortcut that comes too close on some seed, in order of first appearance."""
         out: list[str] = []
         for s in self.seeds:
-            out += [b for b in s.beaten_by if b not in out]
+            for b in s.beaten_by:
+                if b not in out:
+                    out.append(b)
         return out
 
     @property

@@ -134,6 +134,9 @@ def test_a_shortcut_within_the_margin_fails_certification_and_is_named():
     bits = [_rec("d", "spectral", 0, 0.9, 2.0), _rec("d", "@shortcut-lookup", 0, 0.0, 1.7)]
     c2 = certify("d", "standard", "ari", "known-k", bits)
     assert c2.status == UNCERTIFIED and c2.beaten_by == ["@shortcut-lookup"]
+    # one shortcut too close in both the headline and the bits is named once
+    both = [_rec("d", "spectral", 0, 0.9, 2.0), _rec("d", "@shortcut-static", 0, 0.8, 1.9)]
+    assert certify("d", "standard", "ari", "known-k", both).beaten_by == ["@shortcut-static"]
     ok = [_rec("d", "spectral", 0, 0.9, 2.0), _rec("d", "@shortcut-lookup", 0, 0.6, 1.5),
           _rec("d", "@truth", 0, 1.0, 9.0)]                # a reference row is not a method
     assert certify("d", "standard", "ari", "known-k", ok).status == CERTIFIED
