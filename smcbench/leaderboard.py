@@ -37,6 +37,8 @@ from .statistics import format_rank, rank_column, t_interval
 from .worlds import WORLDS
 
 BASELINE_ORDER = ("spectral", "markov", "modularity")
+#: reference rows that bound the prediction only (their labels say nothing): no headline cell
+PREDICTION_ONLY = ("@simulator",)
 #: datasets of the headline table: the paper's three worlds, the noise control, the challenges
 HEADLINE = ("wall", "objects", "retina", "retina-noise", "wall-lowdata", "wall-unknown-k",
             "objects-local", "objects-noisy")
@@ -388,7 +390,8 @@ def section_table(name: str, track: str, recs: list[dict],
         date = md_cell(max(r.date for r in row.recs))
         common = [_iv(row.metric("nll_nats")), _iv(row.metric("bits_gained"), signed=True),
                   _iv(fit, 1), _iv(mem, 0), row.seeds(), versions, date]
-        head_vals = [v for v in row.metric(world.headline) if v is not None]
+        head_vals = ([] if row.reference and row.label in PREDICTION_ONLY
+                     else [v for v in row.metric(world.headline) if v is not None])
         cells = ([sec.rank_cell(row), row.title(), _iv(head_vals), sec.p_cell(row)]
                  + [_metric_cell(row, key) for _, key in extra] + common)
         lines.append("| " + " | ".join(cells) + " |")
@@ -562,7 +565,7 @@ def headline(records: list[dict], verified: Callable[[dict], bool] = _never,
     entries: dict[tuple, dict[int, Row]] = defaultdict(dict)
     for j, sec in enumerate(cols):
         for row in (sec.methods + sec.unranked + sec.refs) if sec else []:
-            if row.ok:
+            if row.ok and not (row.reference and row.label in PREDICTION_ONLY):
                 entries[row.key][j] = row
     first = {k: next(iter(v.values())) for k, v in entries.items()}
 
