@@ -27,20 +27,8 @@ import scipy.sparse as sp
 
 import smcbench
 from smcbench import graph
-from smcbench.states import KMeansStates, PatchStates, encode_fields, field_codebook, sensorimotor_features
-
-
-def sensorimotor_form(description: dict) -> str:
-    """``"fields"`` (receptive fields listed), ``"pixels"`` (command ids and pixels only),
-    ``"continuous"`` (no command set), else
-    ``"patches"`` (discrete displacements between sensor positions)."""
-    if description.get("fields") is not None:
-        return "fields"
-    if description.get("commands") is None and description.get("n_commands") is not None:
-        return "pixels"
-    if description.get("commands") is None:
-        return "continuous"
-    return "patches"
+from smcbench.states import (KMeansStates, PatchStates, encode_fields, field_codebook,
+                             sensorimotor_features, sensorimotor_form)
 
 
 def saccade_ids(obs: smcbench.Observations, i: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, int]:
