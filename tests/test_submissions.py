@@ -93,7 +93,7 @@ def test_cloned_hmm_separates_aliased_corridors():
     import importlib.util
     import sys
 
-    spec = importlib.util.spec_from_file_location("clone_hmm_test", SUBMISSIONS / "cscg" / "clone_hmm.py")
+    spec = importlib.util.spec_from_file_location("clone_hmm_test", SUBMISSIONS / "cscg" / "_clone_hmm.py")
     mod = importlib.util.module_from_spec(spec)
     sys.modules["clone_hmm_test"] = mod
     spec.loader.exec_module(mod)
@@ -150,7 +150,7 @@ def test_no_submission_imports_smcbench_internals():
 def test_the_import_check_catches_internal_imports(tmp_path):
     good = tmp_path / "good.py"
     good.write_text("import smcbench\nfrom smcbench import graph, partition, Observations\n"
-                    "from smcbench.states import KMeansStates\nfrom .clone_hmm import ClonedHMM\n")
+                    "from smcbench.states import KMeansStates\nfrom ._clone_hmm import ClonedHMM\n")
     assert internal_imports(good) == []
     bad = tmp_path / "bad.py"
     bad.write_text("from smcbench.evaluation.scoring import score\nimport smcbench.worlds\n"

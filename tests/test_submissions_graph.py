@@ -104,7 +104,9 @@ def test_submissions_import_only_the_public_api():
         tree = ast.parse(f.read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.ImportFrom) and node.level > 0:
-                assert node.level == 1 and (node.module or "").startswith("_pipeline"), (f, node.module)
+                # a sibling module only, and a private one: the evaluator hashes a method's file
+                # and its ``_*.py`` siblings, so any other import would escape its code hash
+                assert node.level == 1 and (node.module or "").startswith("_"), (f, node.module)
     assert {"smcbench.graph", "smcbench.states"} <= seen
 
 

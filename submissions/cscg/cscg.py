@@ -28,7 +28,7 @@ import smcbench
 from smcbench import graph, partition
 from smcbench.states import KMeansStates, sensorimotor_features
 
-from .clone_hmm import ClonedHMM
+from ._clone_hmm import ClonedHMM
 
 
 def body_form(description: dict) -> str:
