@@ -29,7 +29,8 @@ HEADLINE_BOUNDS = ("@bound-single-reading", "@truth")
 BITS_BOUNDS = ("@simulator", "@truth")
 
 CERTIFIED, UNCERTIFIED, PAPER, INCOMPLETE = "certified", "uncertified", "paper", "incomplete"
-MARKS = {CERTIFIED: "✓ certified", UNCERTIFIED: "✗ uncertified",
+#: the marks, in words: ✓ is the leaderboard's mark of a verified (maintainer-signed) row only
+MARKS = {CERTIFIED: "certified", UNCERTIFIED: "uncertified",
          PAPER: "paper setting, not certified", INCOMPLETE: "– not checked"}
 
 
@@ -112,7 +113,7 @@ class Certificate:
 
 
 def mark(cert: Certificate | None) -> str:
-    """The short mark of a certificate (``✓ certified``, ``✗ uncertified (@shortcut-x)``...)."""
+    """The short mark of a certificate (``certified``, ``uncertified (@shortcut-x)``...)."""
     if cert is None:
         return MARKS[INCOMPLETE]
     if cert.status == UNCERTIFIED and cert.beaten_by:
@@ -208,7 +209,7 @@ def certification_lines(certs: Mapping[str, Certificate],
             lines.append(f"| {escape(name)} | {c.role} | – | – | – | – | – | – | – | {mark(c)} |")
             continue
         for s in c.seeds:
-            ok = "✓" if s.passed else ("✗" if s.complete else "–")
+            ok = "pass" if s.passed else ("fail" if s.complete else "–")
             lines.append(
                 f"| {escape(name)} | {c.role} | {s.seed} | {escape(_fmt(s.method))} | "
                 f"{escape(_fmt(s.shortcut))} | {_margin(s.headline_margin)} | "
@@ -222,7 +223,7 @@ def certification_lines(certs: Mapping[str, Certificate],
 
 
 CERTIFICATION_TEXT = (
-    f"A dataset is certified (✓) when, on every seed, the best shortcut (`@shortcut-*`: "
+    f"A dataset is certified when, on every seed, the best shortcut (`@shortcut-*`: "
     f"methods that by construction cannot discover contingencies) stays at least "
     f"{HEADLINE_MARGIN} below the best method of its table that uses the sensorimotor structure "
     f"(a baseline or a submission) in the headline metric, and gains at least {BITS_MARGIN} "

@@ -21,7 +21,7 @@ def test_a_card_says_what_the_dataset_is_and_ignores_other_records():
     recs = load(ROOT / "results" / "wall")
     card = dataset_card("wall", recs)
     spec = resolve("wall")
-    assert card.startswith("# wall (v1)") and spec.description in card
+    assert card.startswith(f"# wall (v{spec.version})") and spec.description in card
     assert all(h in card for h in spec.content_sha256.values())
     assert "| spectral |" in card and "headline metric `ari`" in card
     assert dataset_card("wall", recs) == card                       # deterministic

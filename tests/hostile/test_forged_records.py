@@ -245,14 +245,23 @@ def test_hostile_strings_in_a_record_stay_inside_their_table_cells(base, tmp_pat
         lines = _section(text, table)
         width = len(_cells(lines[0]))
         assert all(len(_cells(line)) == width for line in lines), table
+        if table.startswith("## Headline"):             # its last row: each dataset's mark
+            assert lines[-1].startswith("| certification | "), lines[-1]
+            lines = lines[:-1]
         assert len(lines) == 4, table                   # header, rule, one row per method
         evil = [line for line in lines if "Evil" in line]
         assert len(evil) == 1, table
         assert not _unescaped(evil[0], "[]<>`*_#&~"), evil[0]
         assert "://" not in evil[0].replace("\\://", "") and "www." not in evil[0]
     block = readme.read_text().split("<!-- leaderboard:start -->\n")[1].split("\n<!-- leaderboard:end")[0]
-    lines = block.split("\n")
+    head, *rest = block.split("\n\n")          # the headline table, then the certification's
+    lines = head.split("\n")
+    assert lines[-1].startswith("| certification | "), lines[-1]
+    lines = lines[:-1]
     assert len(lines) == 4 and all(len(_cells(line)) == len(_cells(lines[0])) for line in lines)
+    for part in rest:                             # every other table keeps its columns too
+        rows = [line for line in part.split("\n") if line.startswith("|")]
+        assert all(len(_cells(line)) == len(_cells(rows[0])) for line in rows), part
     assert "\u202e" not in text and "\r" not in text
     assert text.count("\n## ") + text.count("\n### ") == text.count("\n#")   # no forged headings
 
