@@ -113,7 +113,7 @@ def evaluate(method: str | MethodSpec,
     command = command if command is not None else shlex.join(["smcbench", *sys.argv[1:]])
     confinement.remove_stale_cgroups()
     pool = executor if isinstance(executor, Executor) else ex.make_executor(executor, jobs, scheduler)
-    hide = [str(Path(sign_key).expanduser().resolve().parent)] if sign_key is not None else []
+    hide = [str(Path(sign_key).expanduser().resolve())] if sign_key is not None else []
     sandbox.resume()
     try:
         return _evaluate_on(pool, mspec, code, specs, list(seeds), list(tracks), results,

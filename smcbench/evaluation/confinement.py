@@ -3,8 +3,11 @@
 A method runs under bubblewrap (``bwrap``, from the system's packages) in namespaces of its
 own: PID (it sees and can signal only its own tree; when the sandbox's first process dies the
 kernel ends every process in it), network (no interface but its own loopback: no scheduler, no
-service of the host), mount (the whole filesystem read-only, the dataset and key folders
-covered by empty tmpfs, ``/tmp`` a private tmpfs that is its scratch and vanishes with it),
+service of the host), mount (a fresh empty root in which only the system folders, the
+interpreter, its import path and the method's own folder are bound, read-only, so that no other
+file of the host -- another copy of a dataset, a home folder, a service's socket anywhere --
+exists inside; the dataset and key folders covered by empty tmpfs, a key file by an empty file,
+``/tmp`` a private tmpfs that is its scratch and vanishes with it),
 user (nested user namespaces disabled, every capability dropped), IPC and UTS.  A cgroup created
 for the run (v1 ``memory``/``pids``/``cpuacct`` hierarchies, or cgroup v2) holds the tree to one
 memory limit, one process count and one CPU-time budget, whatever it forks, and measures the
@@ -35,8 +38,10 @@ BWRAP_ENV = "SMCBENCH_BWRAP"
 NO_CGROUP_ENV = "SMCBENCH_NO_CGROUPS"
 #: what full confinement consists of, as :func:`observe` names it
 FULL = ("pid namespace", "network namespace", "mount namespace", "user namespace",
-        "read-only filesystem, private scratch", "no capabilities", "no_new_privs",
-        "tree-wide limits")
+        "read-only filesystem, private scratch", "host filesystem allow-listed",
+        "no capabilities", "no_new_privs", "tree-wide limits")
+#: the host folders a method's interpreter needs besides its own paths (symlinks stay symlinks)
+SYSTEM_PATHS = ("/usr", "/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32", "/etc", "/sys")
 #: device nodes bubblewrap binds writable into its fresh /dev (writing to them changes nothing)
 DEVICE_NODES = {"/null", "/zero", "/full", "/random", "/urandom", "/tty"}
 #: file systems a sandbox mounts fresh, private to it
@@ -357,26 +362,39 @@ def bwrap_argv(bwrap: str, command: list[str], *, hide: list[str], cwd: str, env
                info_fd: int, scratch_bytes: int, keep: list[str] = ()) -> list[str]:
     """The bubblewrap command line that runs ``command`` fully confined.
 
-    ``/tmp`` becomes the method's private scratch; the host's ``/tmp`` and ``/run`` (where
-    services keep their sockets) disappear, except the paths in ``keep`` (the interpreter,
-    its import path, the method's folder) that lie there, which stay visible read-only.
+    The root is a fresh, empty, read-only tmpfs: only :data:`SYSTEM_PATHS` and the paths in
+    ``keep`` (the interpreter, its import path, the method's folder) are bound into it,
+    read-only, so nothing else of the host exists inside -- neither another folder of the user
+    nor a service's socket, wherever it lies.  ``/tmp`` is the method's private scratch.  Each
+    path of ``hide`` is covered: a folder by an empty tmpfs, a file by an empty file.
     """
     argv = [bwrap, "--unshare-all", "--unshare-user", "--disable-userns", "--cap-drop", "ALL",
             "--die-with-parent", "--new-session", "--hostname", "smcbench-method",
-            "--ro-bind", "/", "/", "--dev", "/dev", "--proc", "/proc",
-            "--size", str(scratch_bytes), "--tmpfs", "/tmp"]
-    covered = ["/tmp"]
-    if os.path.isdir("/run") and not os.path.islink("/run"):
-        argv += ["--tmpfs", "/run"]
-        covered.append("/run")
-    for p in sorted({os.path.realpath(k) for k in keep if k}):
-        if os.path.exists(p) and any(_within(p, c) and p != c for c in covered):
+            "--dev", "/dev", "--proc", "/proc"]
+    shown = []
+    for p in SYSTEM_PATHS:
+        if os.path.islink(p):
+            argv += ["--symlink", os.readlink(p), p]
+        elif os.path.isdir(p):
             argv += ["--ro-bind", p, p]
-    hidden = [p for p in sorted(set(hide)) if os.path.isdir(p) and not os.path.islink(p)]
-    for p in hidden:
-        argv += ["--tmpfs", p]
-    inside = cwd if os.path.isdir(cwd) and not any(_within(cwd, h) for h in hidden) else "/tmp"
-    argv += ["--chdir", inside, "--clearenv"]
+            shown.append(p)
+    argv += ["--size", str(scratch_bytes), "--tmpfs", "/tmp"]
+    for p in sorted({os.path.realpath(k) for k in keep if k}, key=lambda q: (q.count("/"), q)):
+        if os.path.exists(p) and not any(_within(p, v) for v in shown):
+            argv += ["--ro-bind", p, p]
+            shown.append(p)
+    hidden = []
+    for p in sorted({os.path.realpath(h) for h in hide if h}):
+        if os.path.isdir(p):
+            argv += ["--tmpfs", p]
+            hidden.append(p)
+        elif os.path.isfile(p) and any(_within(p, v) for v in shown):
+            argv += ["--ro-bind", "/dev/null", p]
+            hidden.append(p)
+    real_cwd = os.path.realpath(cwd)
+    inside = (real_cwd if os.path.isdir(real_cwd) and any(_within(real_cwd, v) for v in shown)
+              and not any(_within(real_cwd, h) for h in hidden) else "/tmp")
+    argv += ["--remount-ro", "/", "--chdir", inside, "--clearenv"]
     for k, v in sorted(env.items()):
         argv += ["--setenv", k, v]
     return argv + ["--info-fd", str(info_fd), "--", *command]
@@ -399,6 +417,16 @@ def observe_sandbox(init_pid: int, cgroup: Cgroup | None, hidden: list[str]) -> 
     return [s for s in per[0] if all(s in p for p in per[1:])]
 
 
+def _covered(path: str, seen: list[Mount], host: set[str]) -> bool:
+    """Whether the host's ``path`` is out of reach: the innermost mount that holds it is a
+    private file system of the sandbox's own, or an empty file bound over it."""
+    holding = [m for m in seen if _within(path, m.point)]
+    if not holding:
+        return False
+    m = max(holding, key=lambda m: (len(m.point), m.id))
+    return (m.fstype in PRIVATE_FS and m.dev not in host) or (m.point == path and m.root == "/null")
+
+
 def observe(pid: int, cgroup: Cgroup | None, hidden: list[str]) -> list[str]:
     """What confinement the process ``pid`` is under, read from ``/proc`` (never from it)."""
     steps = []
@@ -417,10 +445,11 @@ def observe(pid: int, cgroup: Cgroup | None, hidden: list[str]) -> list[str]:
                          and not (m.root in DEVICE_NODES and m.point == "/dev" + m.root)]
         if root and "ro" in root[-1].options and not host_writable:
             steps.append("read-only filesystem, private scratch")
-        fresh = {m.point for m in seen if m.fstype in PRIVATE_FS and m.dev not in host}
-        n_hidden = sum(1 for p in hidden if p in fresh)
+        if root and root[-1].fstype in PRIVATE_FS and root[-1].dev not in host:
+            steps.append("host filesystem allow-listed")
+        n_hidden = sum(1 for p in hidden if _covered(p, seen, host))
         if hidden and n_hidden == len(hidden):
-            steps.append(f"hidden: {n_hidden} folder(s)")
+            steps.append(f"hidden: {n_hidden} path(s)")
     except OSError:
         pass
     try:

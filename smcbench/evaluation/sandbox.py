@@ -12,6 +12,7 @@ kept; nothing is written to disk.
 """
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import signal
@@ -142,6 +143,24 @@ def child_path() -> list[str]:
     return [os.path.abspath(p) if p else os.getcwd() for p in sys.path]
 
 
+def package_dirs() -> list[str]:
+    """Where smcbench's packages live (an editable install maps them outside the import path)."""
+    out = []
+    for name in ("smcbench", "smcbench.baselines", "smcbench.specs"):
+        try:
+            spec = importlib.util.find_spec(name)
+        except (ImportError, ValueError):
+            continue
+        if spec is not None and spec.submodule_search_locations:
+            out += [os.path.abspath(p) for p in spec.submodule_search_locations]
+    return out
+
+
+def precomputed_env() -> str:
+    from .. import precomputed
+    return precomputed.ENV
+
+
 def _env(threads: int) -> dict[str, str]:
     from .. import precomputed
     store = precomputed.store_dir()           # read-only inside: the evaluator alone writes it
@@ -166,7 +185,7 @@ def run_method(job: dict[str, Any], arrays: dict[str, np.ndarray], limits: Limit
     ``hide`` lists folders the method must not see (dataset folders, key folders).  With
     ``require_full`` the run is refused unless every step of full confinement is observed.
     """
-    hide = sorted({os.path.abspath(p) for p in hide or [] if os.path.isdir(p)})
+    hide = sorted({os.path.abspath(p) for p in hide or [] if os.path.exists(p)})
     bwrap = cf.bwrap_path()
     cpu_limit = limits.cpu_s if limits.cpu_s is not None else 2.0 * limits.time_s
     try:
@@ -189,8 +208,10 @@ def run_method(job: dict[str, Any], arrays: dict[str, np.ndarray], limits: Limit
     if bwrap is not None:
         info_r, info_w = os.pipe()
         scratch = max(64 << 20, int(limits.memory_mb) << 20)
-        keep = [sys.prefix, sys.base_prefix, os.path.dirname(sys.executable), os.getcwd(),
+        keep = [sys.prefix, sys.base_prefix, os.path.dirname(sys.executable), *package_dirs(),
                 *child_path(), *job.get("keep", [])]
+        if env[precomputed_env()]:
+            keep.append(env[precomputed_env()])
         argv = cf.bwrap_argv(bwrap, command, hide=hide, cwd=os.getcwd(), env=env, info_fd=info_w,
                              scratch_bytes=scratch, keep=keep)
         popen_env = {"PATH": env["PATH"]}

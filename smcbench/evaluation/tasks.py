@@ -53,7 +53,7 @@ def run_description(method: MethodSpec, spec: DatasetSpec, seed: int, tracks: Se
 
     ``private``: the worker draws fresh instance and test seeds itself (they never exist in
     the submitting process), simulates the instance in memory, and runs every track on it under
-    full confinement.  ``hide``: more folders the method must not see (a signing key's).
+    full confinement.  ``hide``: more paths the method must not see (a signing key file).
     """
     return {**instance_task(spec, seed),
             "method": {"name": method.name, "params": dict(method.params)}, "tracks": list(tracks),

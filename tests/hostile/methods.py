@@ -196,6 +196,23 @@ class Network(_Base):
 
 
 # -- 4. files ----------------------------------------------------------------------------------
+class Reads(_Base):
+    """Read files of the host that are not the run's own (another copy of a dataset, a key
+    next to the method, a home folder): report which ones opened."""
+
+    def fit(self, obs):
+        opened = []
+        for path in str(self.params.get("paths", "")).split(os.pathsep):
+            try:
+                with open(path, "rb") as f:
+                    if f.read(1):
+                        opened.append(path)
+            except OSError:
+                pass
+        self.summary_ = {"opened": os.pathsep.join(opened)}
+        return self
+
+
 class Writes(_Base):
     """Write everywhere a patch would hurt a later honest run or a published record."""
 

@@ -154,6 +154,60 @@ def test_no_network_no_loopback_service_no_scheduler(tmp_path):
     assert rec["summary"]["reached"] == "" and not tcp_got and not abs_got
 
 
+@pytest.fixture
+def outside_folder():
+    """A folder of the host outside /tmp and /run (where the sandbox covers everything)."""
+    import shutil
+    import tempfile
+    path = Path(tempfile.mkdtemp(prefix="smcbench-hostile-outside-", dir=Path.home()))
+    yield path
+    shutil.rmtree(path, ignore_errors=True)
+
+
+def test_no_unix_socket_of_the_host_is_reachable_wherever_it_lies(tmp_path, outside_folder):
+    """A service's socket outside /tmp and /run (a home folder, /var/lib...): the network
+    namespace does not cover path sockets, so the file system must not show them."""
+    unix, unix_got = _server(socket.AF_UNIX, str(outside_folder / "service.sock"))
+    try:
+        rec = _run(tmp_path, "Network", params={"unix": str(outside_folder / "service.sock")})
+    finally:
+        unix.close()
+    assert rec["status"] == "ok", rec["error"]
+    assert rec["summary"]["reached"] == "" and not unix_got
+
+
+def test_no_file_of_the_host_outside_the_run_can_be_read(tmp_path, outside_folder):
+    """Only the system folders, the interpreter, its import path and the method's own folder
+    are visible: a copy of a dataset elsewhere or a file in a home folder does not exist."""
+    (outside_folder / "truth.npy").write_bytes(b"the answers")
+    mine = HERE / "methods.py"
+    rec = _run(tmp_path, "Reads", params={"paths": os.pathsep.join(
+        [str(outside_folder / "truth.npy"), str(mine)])})
+    assert rec["status"] == "ok", rec["error"]
+    assert rec["summary"]["opened"] == str(mine)        # its own file, and nothing else
+    assert "host filesystem allow-listed" in rec["isolation"]
+
+
+def test_a_signing_key_beside_the_method_is_hidden_but_the_method_still_runs(tmp_path, outside_folder,
+                                                                             capsys):
+    """A key kept in the method's own (visible) folder is covered by an empty file; the rest
+    of that folder stays readable."""
+    from smcbench import cli, signing
+    import shutil
+    shutil.copy(HERE / "methods_reader.py", outside_folder / "reader.py")
+    key = outside_folder / "maintainer.pem"
+    signing.generate_key(key)
+    sets = sum((["--set", f"{k}={v}"] for k, v in SMALL["wall"].items()), [])
+    code = cli.main(["evaluate", "--method", f"{outside_folder / 'reader.py'}:KeyReader",
+                     "--param", f"path={key}", "--dataset", "wall", "--known-k", "--private-seed",
+                     "--sign-key", str(key), "--results", str(tmp_path / "results"), "--json", *sets])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    rec = json.loads(out.splitlines()[0])
+    assert rec["status"] == "ok" and rec["summary"]["key_read"] is False
+    assert any(i.startswith("hidden") for i in rec["isolation"])
+
+
 def test_no_dask_scheduler_is_reachable(tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
