@@ -56,10 +56,10 @@ def _threads() -> list[int]:
 
 def key(kind: str, params: Mapping[str, Any], *arrays: np.ndarray) -> str:
     """The content address of ``kind`` computed with ``params`` on ``arrays``."""
-    import sklearn
-    h = hashlib.sha256()
+    from importlib.metadata import version     # not ``import sklearn``: a method's process
+    h = hashlib.sha256()                       # that reads the store never imports it
     head = {"format": FORMAT, "kind": kind, "params": dict(params), "numpy": np.__version__,
-            "sklearn": sklearn.__version__, "threads": _threads(),
+            "sklearn": version("scikit-learn"), "threads": _threads(),
             "arrays": [[str(a.dtype), list(a.shape)] for a in arrays]}
     h.update(json.dumps(head, sort_keys=True).encode())
     for a in arrays:

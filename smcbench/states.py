@@ -61,7 +61,10 @@ class KMeansStates:
 
     ``fit`` first looks the result up in the evaluator's store of precomputed results
     (:mod:`smcbench.precomputed`, keyed by the standardised features and every parameter), and
-    computes it on a miss; ``cached_`` says which.  ``save()`` writes the fit to the store.
+    computes it on a miss; ``cached_`` says which.  ``transform`` looks up the assignment of
+    the very features it is given the same way (the evaluator stores those of an instance's
+    splits, :func:`precompute_states`).  On hits scikit-learn is never imported: a method's
+    sandboxed process then starts in a fraction of the time.  ``save()`` writes the fit.
     """
 
     n_states: int = DEFAULT_N_STATES
@@ -70,8 +73,6 @@ class KMeansStates:
     max_iter: int = 100
 
     def fit(self, features: np.ndarray) -> "KMeansStates":
-        from sklearn.cluster import KMeans
-
         from . import precomputed
         self.mean_ = features.mean(axis=0)
         self.scale_ = features.std(axis=0)
@@ -81,18 +82,26 @@ class KMeansStates:
                                                       "n_init": self.n_init,
                                                       "max_iter": self.max_iter}, z)
         hit = precomputed.load(self.key_, ("centres", "labels"))
-        km = None
-        if hit is not None and hit["centres"].shape == (self.n_states, z.shape[1]) \
-                and hit["labels"].shape == (len(z),):
-            km = _fitted_kmeans(hit["centres"], hit["labels"].astype(np.int32),
-                                random_state=self.seed)
-        self.cached_ = km is not None
-        if km is None:
-            km = KMeans(self.n_states, n_init=self.n_init, max_iter=self.max_iter,
-                        random_state=self.seed).fit(z)
-        self.kmeans_ = km
-        self.states_ = self.kmeans_.labels_.astype(np.int64)
+        self._kmeans = None
+        self.cached_ = hit is not None and hit["centres"].shape == (self.n_states, z.shape[1]) \
+            and hit["labels"].shape == (len(z),)
+        if self.cached_:
+            self._stored = (hit["centres"], hit["labels"].astype(np.int32))
+            self.states_ = self._stored[1].astype(np.int64)
+        else:
+            from sklearn.cluster import KMeans
+            self._kmeans = KMeans(self.n_states, n_init=self.n_init, max_iter=self.max_iter,
+                                  random_state=self.seed).fit(z)
+            self.states_ = self._kmeans.labels_.astype(np.int64)
         return self
+
+    @property
+    def kmeans_(self):
+        """The fitted ``sklearn`` KMeans (built from the stored centres on first use after a
+        store hit: the same ``predict`` on the same centres)."""
+        if self._kmeans is None:
+            self._kmeans = _fitted_kmeans(*self._stored, random_state=self.seed)
+        return self._kmeans
 
     def save(self) -> None:
         """Write this fit to the precomputed store (the evaluator's data preparation)."""
@@ -100,8 +109,24 @@ class KMeansStates:
         precomputed.save(self.key_, {"centres": self.kmeans_.cluster_centers_,
                                      "labels": self.kmeans_.labels_})
 
+    def _transform_key(self, z: np.ndarray) -> str:
+        from . import precomputed
+        return precomputed.key("kmeans-transform", {"states": self.key_}, z)
+
     def transform(self, features: np.ndarray) -> np.ndarray:
-        return self.kmeans_.predict((features - self.mean_) / self.scale_).astype(np.int64)
+        from . import precomputed
+        z = (features - self.mean_) / self.scale_
+        hit = precomputed.load(self._transform_key(z), ("labels",))
+        if hit is not None and hit["labels"].shape == (len(z),):
+            return hit["labels"].astype(np.int64)
+        return self.kmeans_.predict(z).astype(np.int64)
+
+    def save_transform(self, features: np.ndarray) -> None:
+        """Write the assignment of ``features`` to the store (the evaluator's preparation of an
+        instance's splits): ``transform`` then reads it instead of computing it."""
+        from . import precomputed
+        z = (features - self.mean_) / self.scale_
+        precomputed.save(self._transform_key(z), {"labels": self.kmeans_.predict(z)})
 
 
 def rows_as_void(a: np.ndarray) -> np.ndarray:
@@ -163,8 +188,6 @@ def field_codebook(obs, n_codes: int = DEFAULT_N_CODES, seed: int = 0, *,
     Read from the evaluator's precomputed store when it holds this very computation
     (:mod:`smcbench.precomputed`); ``save`` writes it there (the evaluator's data preparation).
     """
-    from sklearn.cluster import KMeans
-
     from . import precomputed
     x = field_contents(obs).reshape(-1, np.asarray(obs.description["fields"]).shape[1])
     x = x.astype(np.float64)
@@ -172,16 +195,18 @@ def field_codebook(obs, n_codes: int = DEFAULT_N_CODES, seed: int = 0, *,
     hit = precomputed.load(address, ("centres",))
     if hit is not None and hit["centres"].shape == (n_codes, x.shape[1]):
         return hit["centres"]
+    from sklearn.cluster import KMeans
     centres = KMeans(n_codes, n_init=4, random_state=seed).fit(x).cluster_centers_
     if save:
         precomputed.save(address, {"centres": centres})
     return centres
 
 
-def precompute_states(obs, seed: int, threads: int = 1) -> list[str]:
+def precompute_states(obs, seed: int, threads: int = 1, others: tuple = ()) -> list[str]:
     """The evaluator's data preparation: store the paper's discretisation of ``obs`` (train)
     for ``seed`` (k-means states of a continuous body, the field codebook of a retina), computed
-    with ``threads`` BLAS/OpenMP threads as a method's run has them; returns what was stored.
+    with ``threads`` BLAS/OpenMP threads as a method's run has them, and the states' assignment
+    of ``obs`` and of the ``others`` observations (the test split); returns what was stored.
 
     Every baseline and track of the instance then reads it instead of computing it again; a
     result is a pure function of its key (:mod:`smcbench.precomputed`), so scores do not move.
@@ -194,10 +219,15 @@ def precompute_states(obs, seed: int, threads: int = 1) -> list[str]:
     form = sensorimotor_form(obs.description)
     with threadpool_limits(threads):
         if form == "continuous":
-            model = KMeansStates(DEFAULT_N_STATES, seed=seed).fit(sensorimotor_features(obs))
+            features = sensorimotor_features(obs)
+            model = KMeansStates(DEFAULT_N_STATES, seed=seed).fit(features)
             if not model.cached_:
                 model.save()
-            return ["kmeans-states"]
+                # read back, as a method's run reads it: its transform is the stored centres'
+                model = KMeansStates(DEFAULT_N_STATES, seed=seed).fit(features)
+            for split in (obs, *others):
+                model.save_transform(sensorimotor_features(split))
+            return ["kmeans-states", "kmeans-transform"]
         if form == "fields":
             field_codebook(obs, DEFAULT_N_CODES, seed, save=True)
             return ["field-codebook"]

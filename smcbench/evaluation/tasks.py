@@ -80,8 +80,9 @@ def prepare_instance(task: dict[str, Any]) -> dict[str, Any]:
     t0 = time.perf_counter()
     folder = generate_here(spec, task["seed"])
     t1 = time.perf_counter()
-    precompute_states(open_folder(folder).observations("train"), int(task["seed"]),
-                      int(spec.evaluation["threads"]))
+    ds = open_folder(folder)
+    precompute_states(ds.observations("train"), int(task["seed"]),
+                      int(spec.evaluation["threads"]), others=(ds.observations("test"),))
     return {"content_sha256": read_manifest(folder)["content_sha256"],
             "pinned": spec.content_sha256.get(str(task["seed"])) or None,
             "host": socket.gethostname(), "generate_s": t1 - t0,
