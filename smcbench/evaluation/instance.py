@@ -7,8 +7,11 @@ simulates its truth at that moment (:func:`smcbench.dataset.in_memory`).
 """
 from __future__ import annotations
 
+import copy
+import hashlib
 import threading
 from functools import cached_property
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -26,6 +29,8 @@ class Instance:
         self.dataset = dataset
         self.world: World = dataset.world
         self._marginal: dict[float | str, tuple[float, float]] = {}
+        self._scores: dict[tuple[str, str], dict[str, Any]] = {}
+        self._references: dict[tuple[str, int], dict[str, Any]] = {}
         self._lock = threading.Lock()
 
     def __repr__(self) -> str:
@@ -86,3 +91,49 @@ class Instance:
                     self.queries, self.answers, alpha, info)
                 self._marginal[alpha] = (metrics.mean_log_likelihood(lp), info["alpha"])
             return self._marginal[alpha]
+
+    # -- the evaluator's own repeated work, done once per instance ---------------------------
+    def scored_once(self, outputs: Mapping[str, Any], alpha: float | str,
+                    compute: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+        """The metrics of ``outputs``: ``compute()`` the first time these very outputs are scored
+        on this instance with this ``alpha``, a copy of them after (scoring is a pure function of
+        the instance, the outputs and alpha).  Keyed by the SHA-256 of every output's name,
+        type, dtype, shape and bytes, so that only identical outputs share metrics: a reference
+        row's two tracks, a shortcut that falls back on saying nothing."""
+        key = (outputs_digest(outputs), repr(alpha))
+        with self._lock:
+            hit = self._scores.get(key)
+        if hit is None:
+            hit = compute()
+            with self._lock:
+                self._scores[key] = hit
+        return copy.deepcopy(hit)
+
+    def reference_once(self, name: str, seed: int,
+                       compute: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+        """Outputs of a reference row that does not depend on the track: computed for the first
+        track, handed to the second (then dropped, so that one instance holds at most one
+        pending copy per row and seed)."""
+        with self._lock:
+            hit = self._references.pop((name, seed), None)
+        if hit is not None:
+            return hit
+        out = compute()
+        with self._lock:
+            self._references[(name, seed)] = out
+        return out
+
+
+def outputs_digest(outputs: Mapping[str, Any]) -> str:
+    """SHA-256 of a method's checked outputs (names, types, array dtypes, shapes and bytes)."""
+    h = hashlib.sha256()
+    for name in sorted(outputs):
+        value = outputs[name]
+        h.update(name.encode() + b"\0")
+        if isinstance(value, np.ndarray):
+            arr = np.ascontiguousarray(value)
+            h.update(f"ndarray {arr.dtype.str} {arr.shape}\0".encode())
+            h.update(arr.view(np.uint8).reshape(-1).data if arr.size else b"")
+        else:
+            h.update(f"{type(value).__name__} {value!r}\0".encode())
+    return h.hexdigest()

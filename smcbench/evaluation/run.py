@@ -9,6 +9,7 @@ only now.  Both ends of a run, and the failures of runs that never came back
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import json
 import sys
 import time
@@ -21,6 +22,7 @@ from ..methods import MethodError, MethodSource, MethodSpec, locate, scorer_hash
 from ..records import SCHEMA, seal
 from .instance import Instance
 from .outputs import Expected, OutputError, check_outputs, check_summary, parse_reply
+from ..shortcuts import SHORTCUTS
 from .references import REFERENCES, reference_outputs
 from .sandbox import Limits, run_method
 from .scoring import score
@@ -33,6 +35,12 @@ MAX_PROCESSES = 256
 
 def versions() -> dict[str, str]:
     """The versions a record carries: smcbench, Python, and the libraries that shape scores."""
+    return dict(_versions())
+
+
+@functools.lru_cache(maxsize=1)
+def _versions() -> dict[str, str]:
+    # read once per process: the libraries this process imported cannot change under it
     from ..versions import package_versions
     out = package_versions(("numpy", "scipy", "scikit-learn", "mcap", "igraph", "networkx", "pandas"))
     return {"smcbench": out.pop("smcbench"), "python": sys.version.split()[0], **out}
@@ -174,10 +182,16 @@ def _conclude(ran: Ran, inst: Instance, track: str, seed: int, command: str,
                     inst.world.n_contingencies, command)
     if ran.expected is None:                                 # a reference row
         t0 = time.perf_counter()
-        outputs = reference_outputs(ran.method.name, inst, seed, track)
+        name = ran.method.name
+        if name in SHORTCUTS:      # a shortcut is given k on the known-k track only
+            outputs = reference_outputs(name, inst, seed, track)
+        else:                      # the other rows do not depend on the track
+            outputs = inst.reference_once(name, seed,
+                                          lambda: reference_outputs(name, inst, seed, track))
         fit_s = round(time.perf_counter() - t0, 3)
         extra = {"summary": check_summary(outputs["summary"])} if "summary" in outputs else {}
-        return seal(dict(base, status="ok", error=None, metrics=score(inst, outputs, alpha),
+        metrics = inst.scored_once(outputs, alpha, lambda: score(inst, outputs, alpha))
+        return seal(dict(base, status="ok", error=None, metrics=metrics,
                          timing={"fit_s": fit_s, "predict_s": 0.0, "peak_memory_mb": None},
                          **extra))
     outcome, expected = ran.outcome, ran.expected
@@ -200,5 +214,6 @@ def _conclude(ran: Ran, inst: Instance, track: str, seed: int, command: str,
     if checked is None:
         return failure_record(base, stage, f"method {ran.method.name!r}: {error}", timing=timing,
                               log_tail=outcome.log_tail, traceback=tb)
+    metrics = inst.scored_once(checked, alpha, lambda: score(inst, checked, alpha))
     return seal(dict(base, status="ok", error=None, timing=timing,
-                     summary=checked.get("summary", {}), metrics=score(inst, checked, alpha)))
+                     summary=checked.get("summary", {}), metrics=metrics))
