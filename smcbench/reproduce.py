@@ -32,7 +32,8 @@ from .worlds import WORLDS
 logger = logging.getLogger(__name__)
 
 BASELINES = ("spectral", "markov", "modularity")
-SEEDS = (0, 1, 2, 3, 4)
+#: OGB's rule: every standard dataset and track is run on ten seeds
+SEEDS = tuple(range(10))
 
 
 
@@ -145,8 +146,8 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
     tasks, kept, skipped = [], 0, 0
     for spec in specs:
         for seed in seeds:
-            for track in TRACKS:
-                for m in all_methods:
+            for m in all_methods:             # a method's two tracks one after the other
+                for track in TRACKS:
                     if (spec.name, seed) not in content:
                         skipped += 1
                         continue
@@ -170,13 +171,21 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
                                     code_sha256=codes[t.method.name],
                                     content_sha256=content[(t.spec.name, t.seed)], command=cmd)
                  for t in tasks]
+    # one task per instance: its runs share the instance's loading and the evaluator's scoring
+    # prerequisites in one worker (each method still alone in its own sandbox)
+    groups: dict[tuple[str, int], list[int]] = {}
+    for i, t in enumerate(tasks):
+        groups.setdefault((t.spec.name, t.seed), []).append(i)
+    members = list(groups.values())
     failed = skipped
     done = 0
     t0 = time.perf_counter()
     with progress.bar(len(tasks), "runs") as bar:
-        for i, recs, exc in ex.completed(pool, tk.run_task, described):
+        for g, recs, exc in ex.completed(pool, tk.run_group,
+                                         [{"runs": [described[i] for i in m]} for m in members]):
             if exc is not None:
-                recs = tk.failure_records(described[i], tk.one_line(exc))
+                recs = [r for i in members[g] for r in tk.failure_records(described[i],
+                                                                          tk.one_line(exc))]
             for rec in recs:
                 write_record(results, rec)
                 done += 1
@@ -184,7 +193,9 @@ def _reproduce_on(pool: Executor, results: Path, leaderboard: Path, quick: bool,
                 typed = Record.from_dict(rec)
                 if not typed.ok:
                     failed += 1
-                    note = f"{tasks[i].describe()}: error: {typed.error.message if typed.error else ''}"
+                    note = (f"{typed.dataset.name} s{typed.seed} {typed.track} "
+                            f"{typed.method.label}: error: "
+                            f"{typed.error.message if typed.error else ''}")
                 else:
                     note = run_line(rec)
                 logger.info(f"[{done}/{len(tasks)} {time.perf_counter() - t0:.0f} s] {note}")

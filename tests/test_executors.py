@@ -11,6 +11,7 @@ from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from smcbench.evaluation import confinement
@@ -257,3 +258,48 @@ def test_a_private_instance_has_no_truth_until_every_track_has_run(monkeypatch):
     recs = tk.run_task(task)
     assert all(r["status"] == "ok" for r in recs)
     assert events == ["simulate", "run", "run", "simulate"]
+
+
+def test_a_group_runs_each_of_its_runs_and_a_refused_one_is_its_own_error_record():
+    """reproduce's task: the runs of one instance in one worker; one refused run does not take
+    the others with it, and each record is the one its run alone would give."""
+    good = [_task("@truth"), _task("@chance"), _task(f"{BAD}:Good", code_sha256=None)]
+    bad = _task("@marginal", code_sha256="1" * 64)
+    recs = tk.run_group({"runs": [good[0], bad, good[1], good[2]]})
+    assert [r["method"]["label"] for r in recs][:3] == ["@truth", "@marginal", "@chance"]
+    assert recs[1]["status"] == "error" and recs[1]["error"]["stage"] == "worker"
+    assert "has code hash" in recs[1]["error"]["message"]
+    alone = [r for t in good for r in tk.run_task(t)]
+    for a, b in zip(alone, [recs[0], recs[2], recs[3]]):
+        assert b["status"] == "ok", b["error"]
+        assert {k: v for k, v in a.items() if k not in PER_RUN} == \
+            {k: v for k, v in b.items() if k not in PER_RUN}
+
+
+def test_identical_outputs_are_scored_once_and_share_their_metrics(small_instances):
+    """The evaluator's score memo: keyed by the outputs' bytes, so that a reference row's
+    second track reuses its first's metrics and any other labelling is scored afresh."""
+    from smcbench.dataset import open_folder
+    from smcbench.evaluation.instance import Instance, outputs_digest
+    from smcbench.evaluation.references import reference_outputs
+    from smcbench.evaluation.scoring import score
+    inst = Instance(open_folder(small_instances["wall"]))
+    out = reference_outputs("@truth", inst, 0)
+    calls = []
+
+    def compute(o):
+        calls.append(1)
+        return score(inst, o, "heldout")
+    first = inst.scored_once(out, "heldout", lambda: compute(out))
+    again = inst.scored_once(dict(out), "heldout", lambda: compute(out))
+    assert len(calls) == 1 and first == again and first is not again
+    moved = dict(out, labels_test=out["labels_test"].copy())
+    moved["labels_test"][0] = (moved["labels_test"][0] + 1) % 3
+    assert outputs_digest(moved) != outputs_digest(out)
+    other = inst.scored_once(moved, "heldout", lambda: compute(moved))
+    assert len(calls) == 2 and other == score(inst, moved, "heldout")
+    # same bytes, another dtype or shape: another key
+    assert outputs_digest(dict(out, labels_test=out["labels_test"].astype(np.int32))) != \
+        outputs_digest(out)
+    inst.scored_once(out, 0.5, lambda: compute(out))                  # another alpha
+    assert len(calls) == 3

@@ -185,6 +185,27 @@ def run_task(task: dict[str, Any]) -> list[dict[str, Any]]:
     return out
 
 
+def run_group(task: dict[str, Any]) -> list[dict[str, Any]]:
+    """Task: several run descriptions (``task["runs"]``, :func:`run_description`), done one
+    after the other in this worker, so that runs on the same instance load it, and the
+    evaluator's scoring prerequisites, once (:func:`_instance`); returns all their records.
+
+    Each method still runs alone in its own sandbox.  A run refused or failed here (its
+    :class:`TaskError`, an error of the evaluator) becomes that run's error records
+    (:func:`failure_records`); the others go on.
+    """
+    from .sandbox import Interrupted
+    out: list[dict[str, Any]] = []
+    for run in task["runs"]:
+        try:
+            out.extend(run_task(run))
+        except Interrupted:
+            raise
+        except Exception as exc:  # noqa: BLE001 - one run's failure is that run's record
+            out.extend(failure_records(run, one_line(exc)))
+    return out
+
+
 # -- the submitter's side ----------------------------------------------------------------------
 def one_line(exc: BaseException) -> str:
     """An exception that came back from a task, as one line."""
@@ -213,5 +234,5 @@ def failure_records(task: dict[str, Any], message: str) -> list[dict[str, Any]]:
             for track in task["tracks"]]
 
 
-__all__ = ["run_task", "prepare_instance", "run_description", "instance_task", "spec_from_task",
+__all__ = ["run_task", "run_group", "prepare_instance", "run_description", "instance_task", "spec_from_task",
            "failure_records", "method_code_hash", "release_datasets", "one_line", "TaskError"]
