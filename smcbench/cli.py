@@ -330,7 +330,7 @@ def _add_evaluation_commands(sub: Any) -> None:
     s.set_defaults(func=cmd_leaderboard)
 
     s = sub.add_parser("reproduce", help="generate all standard datasets, run the baselines and "
-                       "references on 5 seeds in both tracks, render the leaderboard (resumes)")
+                       "references on 10 seeds in both tracks, render the leaderboard (resumes)")
     s.add_argument("--quick", action="store_true",
                    help="a small version (tiny datasets, one seed) into .smcbench-quick/")
     s.add_argument("--force", action="store_true", help="recompute every record")

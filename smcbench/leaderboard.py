@@ -153,7 +153,7 @@ def load_records(results: Path, variants: bool = False,
 # -- aggregation -------------------------------------------------------------------------------
 #: seeds with a result a method needs in a table to be ranked there (or, where no method of the
 #: table was run on that many, as in ``reproduce --quick``, the most any method was run on)
-REQUIRED_SEEDS = 5
+REQUIRED_SEEDS = 10
 #: digits of the scores shown; exact ties on the shown value share a rank
 DIGITS = 3
 #: the mark of a headline cell in its column's best group, and of one not ranked
@@ -423,11 +423,11 @@ STATS_TEXT = (
     "over the table's comparisons at α = 0.05 (column p vs best (Holm)). Rank 1= is shared by "
     "the best and every method not significantly worse than it (◆ in the headline); the other "
     "methods follow by mean, equal means (to the digits shown) sharing the average of their "
-    "places: no tie is broken by name. With 5 seeds no p-value can be below 1/32 = 0.031, so "
-    "in a table of three or more ranked methods Holm needs p ≤ 0.025 for the first comparison "
-    "and no difference can be significant: methods sharing rank 1 are not shown to be equal, "
-    "only not shown to differ. Only methods with a result on the required 5 seeds (or, where "
-    "no method of a table was run on 5, on as many as any) are ranked and tested; the others "
+    f"places: no tie is broken by name. With {REQUIRED_SEEDS} seeds no p-value can be below "
+    f"1/{2 ** REQUIRED_SEEDS} = {2.0 ** -REQUIRED_SEEDS:.4f}; methods sharing rank 1 are not "
+    f"shown to be equal, only not shown to differ. Only methods with a result on the required "
+    f"{REQUIRED_SEEDS} seeds (or, where no method of a table was run on {REQUIRED_SEEDS}, on as "
+    "many as any) are ranked and tested; the others "
     "have rank – († in the headline) and are listed under Incomplete entries; reference rows "
     "are never ranked or tested. The per-seed values: `smcbench leaderboard --csv FILE` (or "
     "`--json FILE`).")
