@@ -32,6 +32,7 @@ import cProfile
 import collections
 import os
 import pstats
+import resource
 import sys
 import tempfile
 import time
@@ -53,8 +54,18 @@ def _table(title: str, rows: dict[str, dict[str, float]], cols: tuple[str, ...])
         print(f"  {name:32s}" + "".join(f"{row.get(c, 0.0):11.1f}" for c in cols))
 
 
-def profile_records(recs: list[dict], prof: dict, jobs: int, project_seeds: int) -> None:
-    """Print the stage profile of a finished run from its records and ``prof``."""
+def cpu_seconds() -> float:
+    """CPU seconds (user + system) of this process and of every process it has waited for:
+    after a run, its workers and, through them, every method's sandboxed tree."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+def profile_records(recs: list[dict], prof: dict, jobs: int, project_seeds: int,
+                    cpu_s: float | None = None) -> None:
+    """Print the stage profile of a finished run from its records and ``prof``; ``cpu_s``, the
+    run's measured CPU seconds, gives the projection that does not depend on the machine's
+    load (wall seconds of a shared machine count the other users' time too)."""
     inst = prof.get("instances", {})
     gen = sum(v.get("generate_s", 0.0) for v in inst.values())
     pre = sum(v.get("precompute_s", 0.0) for v in inst.values())
@@ -93,6 +104,13 @@ def profile_records(recs: list[dict], prof: dict, jobs: int, project_seeds: int)
     projected = (per_seed_runs + per_seed_prep) * project_seeds / jobs
     print(f"\nprojected for {project_seeds} seeds of these datasets on {jobs} workers (perfect "
           f"sharing of the workers, render excluded): {projected:.0f} s = {projected / 60:.1f} min")
+    if cpu_s is not None and seeds:
+        n_seeds = max(len(v) for v in seeds.values())
+        per_seed = cpu_s / n_seeds
+        print(f"CPU seconds of the whole run (every worker and sandbox): {cpu_s:.0f} s = "
+              f"{cpu_s / max(len(recs), 1):.2f} s per record; projected for {project_seeds} seeds "
+              f"on {jobs} cores: {per_seed * project_seeds / jobs:.0f} s = "
+              f"{per_seed * project_seeds / jobs / 60:.1f} min")
 
 
 def sample(targets: list[str], top: int) -> None:
@@ -152,14 +170,16 @@ def main(argv: list[str] | None = None) -> int:
     tmp = tempfile.TemporaryDirectory(prefix="bench-reproduce-") if args.out is None else None
     root = Path(args.out) if args.out else Path(tmp.name)
     prof: dict = {}
+    c0 = cpu_seconds()
     t0 = time.perf_counter()
     counts = reproduce(root / "results", root / "leaderboard.md", quick=args.quick, jobs=args.jobs,
                        force=True, methods=tuple(args.methods) if args.methods is not None else BASELINES,
                        seeds=tuple(args.seeds) if args.seeds else None,
                        datasets=tuple(args.datasets) if args.datasets else None, profile=prof)
     total = time.perf_counter() - t0
-    print(f"reproduce: {counts} in {total:.1f} s")
-    profile_records(_records(root / "results"), prof, args.jobs, args.project_seeds)
+    cpu = cpu_seconds() - c0
+    print(f"reproduce: {counts} in {total:.1f} s ({cpu:.0f} CPU s)")
+    profile_records(_records(root / "results"), prof, args.jobs, args.project_seeds, cpu)
     if tmp is not None:
         tmp.cleanup()
     return 0 if counts["failed"] == 0 else 1
