@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 import logging
 import shutil
 import socket
@@ -303,3 +304,23 @@ def test_identical_outputs_are_scored_once_and_share_their_metrics(small_instanc
         outputs_digest(out)
     inst.scored_once(out, 0.5, lambda: compute(out))                  # another alpha
     assert len(calls) == 3
+
+
+def test_a_group_checks_its_instance_once_and_again_when_it_was_regenerated(monkeypatch):
+    runs = [_task("@truth"), _task("@chance"), _task("@marginal")]
+    calls = []
+    real = tk.generate_here
+
+    def counting(spec, seed):
+        calls.append((spec.name, seed))
+        return real(spec, seed)
+    monkeypatch.setattr(tk, "generate_here", counting)
+    tk.release_datasets()
+    assert all(r["status"] == "ok" for r in tk.run_group({"runs": runs}))
+    assert len(calls) == 1                       # found and deeply checked once, not per run
+    folder = real(resolve("wall", SMALL["wall"]), 0)
+    manifest = folder / "manifest.json"
+    manifest.write_bytes(manifest.read_bytes())  # a rewritten manifest: another file on disk
+    os.utime(manifest, ns=(1, 1))
+    tk.run_group({"runs": runs[:1]})
+    assert len(calls) == 2

@@ -16,11 +16,12 @@ import secrets
 import socket
 import threading
 import time
+from pathlib import Path
 from typing import Any, Sequence
 
 from ..dataset import in_memory, open_folder
 from ..generate import generate_here
-from ..storage import read_manifest
+from ..storage import instance_dir, read_manifest
 from ..methods import MethodError, MethodSpec, locate, scorer_hash
 from ..records import seal
 from ..spec import DatasetSpec, SpecError
@@ -90,24 +91,37 @@ def prepare_instance(task: dict[str, Any]) -> dict[str, Any]:
 
 
 #: per thread, the last instance a task opened (consecutive tasks on the same instance, as the
-#: submitters order them, load and prepare it once)
+#: submitters order them, load, check and prepare it once)
 _held: dict[int, tuple] = {}
 _held_lock = threading.Lock()
 
 
+def _stamp(folder: Path) -> tuple[int, int, int, int]:
+    """What identifies a manifest file on disk: a regenerated instance gets another one."""
+    st = (folder / "manifest.json").stat()
+    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
+
+
 def _instance(spec: DatasetSpec, seed: int) -> Instance:
-    folder = generate_here(spec, seed)
-    key = ("folder", str(folder), read_manifest(folder)["content_sha256"])
+    """The instance of ``(spec, seed)``, generated or found and deeply checked
+    (:func:`smcbench.generate.generate_here`) when first opened; a consecutive task on the same
+    folder, with the same manifest file, gets the same loaded (and checked) instance back."""
+    folder = instance_dir(spec, seed)
     me = threading.get_ident()
     with _held_lock:
         held = _held.pop(me, None)              # let the previous instance go first
-    if held is not None and held[0] == key:
-        inst = held[1]
+    try:
+        same = held is not None and held[0] == str(folder) and held[1] == _stamp(folder)
+    except OSError:
+        same = False
+    if same:
+        inst = held[2]
     else:
         del held
+        folder = generate_here(spec, seed)
         inst = Instance(open_folder(folder))
     with _held_lock:
-        _held[me] = (key, inst)
+        _held[me] = (str(folder), _stamp(folder), inst)
     return inst
 
 
