@@ -16,11 +16,12 @@ import secrets
 import socket
 import threading
 import time
+from pathlib import Path
 from typing import Any, Sequence
 
 from ..dataset import in_memory, open_folder
 from ..generate import generate_here
-from ..storage import read_manifest
+from ..storage import instance_dir, read_manifest
 from ..methods import MethodError, MethodSpec, locate, scorer_hash
 from ..records import seal
 from ..spec import DatasetSpec, SpecError
@@ -80,8 +81,9 @@ def prepare_instance(task: dict[str, Any]) -> dict[str, Any]:
     t0 = time.perf_counter()
     folder = generate_here(spec, task["seed"])
     t1 = time.perf_counter()
-    precompute_states(open_folder(folder).observations("train"), int(task["seed"]),
-                      int(spec.evaluation["threads"]))
+    ds = open_folder(folder)
+    precompute_states(ds.observations("train"), int(task["seed"]),
+                      int(spec.evaluation["threads"]), others=(ds.observations("test"),))
     return {"content_sha256": read_manifest(folder)["content_sha256"],
             "pinned": spec.content_sha256.get(str(task["seed"])) or None,
             "host": socket.gethostname(), "generate_s": t1 - t0,
@@ -89,24 +91,37 @@ def prepare_instance(task: dict[str, Any]) -> dict[str, Any]:
 
 
 #: per thread, the last instance a task opened (consecutive tasks on the same instance, as the
-#: submitters order them, load and prepare it once)
+#: submitters order them, load, check and prepare it once)
 _held: dict[int, tuple] = {}
 _held_lock = threading.Lock()
 
 
+def _stamp(folder: Path) -> tuple[int, int, int, int]:
+    """What identifies a manifest file on disk: a regenerated instance gets another one."""
+    st = (folder / "manifest.json").stat()
+    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
+
+
 def _instance(spec: DatasetSpec, seed: int) -> Instance:
-    folder = generate_here(spec, seed)
-    key = ("folder", str(folder), read_manifest(folder)["content_sha256"])
+    """The instance of ``(spec, seed)``, generated or found and deeply checked
+    (:func:`smcbench.generate.generate_here`) when first opened; a consecutive task on the same
+    folder, with the same manifest file, gets the same loaded (and checked) instance back."""
+    folder = instance_dir(spec, seed)
     me = threading.get_ident()
     with _held_lock:
         held = _held.pop(me, None)              # let the previous instance go first
-    if held is not None and held[0] == key:
-        inst = held[1]
+    try:
+        same = held is not None and held[0] == str(folder) and held[1] == _stamp(folder)
+    except OSError:
+        same = False
+    if same:
+        inst = held[2]
     else:
         del held
+        folder = generate_here(spec, seed)
         inst = Instance(open_folder(folder))
     with _held_lock:
-        _held[me] = (key, inst)
+        _held[me] = (str(folder), _stamp(folder), inst)
     return inst
 
 
@@ -184,6 +199,27 @@ def run_task(task: dict[str, Any]) -> list[dict[str, Any]]:
     return out
 
 
+def run_group(task: dict[str, Any]) -> list[dict[str, Any]]:
+    """Task: several run descriptions (``task["runs"]``, :func:`run_description`), done one
+    after the other in this worker, so that runs on the same instance load it, and the
+    evaluator's scoring prerequisites, once (:func:`_instance`); returns all their records.
+
+    Each method still runs alone in its own sandbox.  A run refused or failed here (its
+    :class:`TaskError`, an error of the evaluator) becomes that run's error records
+    (:func:`failure_records`); the others go on.
+    """
+    from .sandbox import Interrupted
+    out: list[dict[str, Any]] = []
+    for run in task["runs"]:
+        try:
+            out.extend(run_task(run))
+        except Interrupted:
+            raise
+        except Exception as exc:  # noqa: BLE001 - one run's failure is that run's record
+            out.extend(failure_records(run, one_line(exc)))
+    return out
+
+
 # -- the submitter's side ----------------------------------------------------------------------
 def one_line(exc: BaseException) -> str:
     """An exception that came back from a task, as one line."""
@@ -212,5 +248,5 @@ def failure_records(task: dict[str, Any], message: str) -> list[dict[str, Any]]:
             for track in task["tracks"]]
 
 
-__all__ = ["run_task", "prepare_instance", "run_description", "instance_task", "spec_from_task",
+__all__ = ["run_task", "run_group", "prepare_instance", "run_description", "instance_task", "spec_from_task",
            "failure_records", "method_code_hash", "release_datasets", "one_line", "TaskError"]
