@@ -194,6 +194,18 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_site(args: argparse.Namespace) -> int:
+    from .leaderboard import load_records
+    from .site import build_site
+    figures = Path(args.figures) if args.figures else Path("docs")
+    if args.figures and not figures.is_dir():
+        raise CLIError(f"{figures}: no such figures folder (--figures)")
+    records = [rec for _, rec in load_records(Path(args.results))]
+    build_site(records, Path(args.out), figures if figures.is_dir() else None)
+    print(Path(args.out) / "index.html")
+    return 0
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from .reproduce import reproduce
     if args.quick:
@@ -328,6 +340,22 @@ def _add_evaluation_commands(sub: Any) -> None:
                         "metric, timing, hashes) as CSV")
     s.add_argument("--json", metavar="FILE", help="also write the per-run table as JSON")
     s.set_defaults(func=cmd_leaderboard)
+
+    s = sub.add_parser("site", help="render the static site (leaderboard, dataset and method "
+                       "pages) from result records into one folder",
+                       description="Write a static site from the result records and the "
+                       "figures: index.html (the headline table, sortable, the certification, "
+                       "every table), one page per dataset and one per method. It opens from "
+                       "disk (no server, no network); the same records give the same bytes. "
+                       "An existing folder is replaced only if it holds an earlier site.")
+    s.add_argument("--results", default="results", metavar="DIR",
+                   help="folder of result records (default results/)")
+    s.add_argument("--out", default="site", metavar="DIR",
+                   help="folder to write the site into (default site/)")
+    s.add_argument("--figures", metavar="DIR",
+                   help="folder of the figures (smcbench plot's PNGs) to show on the dataset "
+                        "pages (default docs/, if there is one)")
+    s.set_defaults(func=cmd_site)
 
     s = sub.add_parser("reproduce", help="generate all standard datasets, run the baselines and "
                        "references on 5 seeds in both tracks, render the leaderboard (resumes)")

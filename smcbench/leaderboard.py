@@ -23,6 +23,7 @@ import json
 import re
 import unicodedata
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
@@ -33,7 +34,7 @@ from .evaluation.references import RENAMED
 from .files import atomic_write
 from .records import Record, RecordError, iter_records, validate
 from .spec import SpecError, dataset_names, resolve
-from .statistics import format_rank, rank_column, t_interval
+from .statistics import Interval, format_rank, rank_column, t_interval
 from .worlds import WORLDS
 
 BASELINE_ORDER = ("spectral", "markov", "modularity")
@@ -370,30 +371,44 @@ def _metric_cell(row: Row, key: str) -> str:
     return _iv(row.metric(key))
 
 
-def section_table(name: str, track: str, recs: list[dict],
-                  verified: Callable[[dict], bool] = _never,
-                  section: Section | None = None) -> tuple[list[str], list[Row]]:
-    """The markdown lines of one section and its ranked rows (best first)."""
-    sec = section or Section(name, track, recs, verified)
-    world = WORLDS[sec.world]
-    extra = world.table_metrics
-    head = (["rank", "method", world.headline_title, "p vs best (Holm)"]
-            + [title for title, _ in extra]
+def section_head(world_name: str) -> list[str]:
+    """The column titles of a section's table (:func:`section_cells`), the method's included."""
+    world = WORLDS[world_name]
+    return (["rank", "method", world.headline_title, "p vs best (Holm)"]
+            + [title for title, _ in world.table_metrics]
             + ["NLL (nats)", "bits gained", "fit (s)", "peak MiB", "seeds", "smcbench", "date"])
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+
+
+def section_cells(sec: Section) -> list[tuple[Row, list[str]]]:
+    """A section's rows in order (ranked, unranked, references) with their cells as plain
+    text, the method's cell left empty (each rendering writes it: :meth:`Row.title`)."""
+    world = WORLDS[sec.world]
+    out = []
     for row in sec.methods + sec.unranked + sec.refs:
         # a reference row's time is the evaluator's own, not a method's cost: in the per-run
         # table only (so that recomputing a reference record leaves this page byte-identical)
         fit = [] if row in sec.refs else [r.timing.get("fit_s") for r in row.ok]
         mem = [r.timing.get("peak_memory_mb") for r in row.ok]
-        versions = md_cell(", ".join(sorted({r.versions["smcbench"] for r in row.recs})))
-        date = md_cell(max(r.date for r in row.recs))
+        versions = ", ".join(sorted({r.versions["smcbench"] for r in row.recs}))
+        date = max(r.date for r in row.recs)
         common = [_iv(row.metric("nll_nats")), _iv(row.metric("bits_gained"), signed=True),
                   _iv(fit, 1), _iv(mem, 0), row.seeds(), versions, date]
         head_vals = ([] if row.reference and row.label in PREDICTION_ONLY
                      else [v for v in row.metric(world.headline) if v is not None])
-        cells = ([sec.rank_cell(row), row.title(), _iv(head_vals), sec.p_cell(row)]
-                 + [_metric_cell(row, key) for _, key in extra] + common)
+        out.append((row, [sec.rank_cell(row), "", _iv(head_vals), sec.p_cell(row)]
+                    + [_metric_cell(row, key) for _, key in world.table_metrics] + common))
+    return out
+
+
+def section_table(name: str, track: str, recs: list[dict],
+                  verified: Callable[[dict], bool] = _never,
+                  section: Section | None = None) -> tuple[list[str], list[Row]]:
+    """The markdown lines of one section and its ranked rows (best first)."""
+    sec = section or Section(name, track, recs, verified)
+    head = section_head(sec.world)
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row, cells in section_cells(sec):
+        cells = cells[:1] + [row.title()] + cells[2:-2] + [md_cell(c) for c in cells[-2:]]
         lines.append("| " + " | ".join(cells) + " |")
     return lines, sec.methods
 
@@ -436,15 +451,25 @@ SUMMARY_TITLE = "## Summary: mean rank over datasets and tracks"
 INCOMPLETE_TITLE = "## Incomplete entries (not ranked in the summary)"
 
 
-def _board(records: list[dict], keys=None) -> tuple[str, list[str]]:
-    """The markdown and one warning line per incomplete entry."""
+def board(records: Iterable[RecordLike], keys=None
+          ) -> tuple[Callable[[RecordLike], bool], list[Section], dict[str, Any]]:
+    """What every rendering of the leaderboard is computed from: which records are verified
+    (:func:`verifier`), every table (:class:`Section`, one per dataset and track, in the
+    leaderboard's order) and the certificates of their datasets."""
     records = _typed(records)
     verified = verifier(records, keys)
     sections = [Section(name, track, recs, verified)
                 for (name, track), recs in _sections(records).items()]
-    out = ["# smcbench leaderboard", "", HEADER, "", STATS_TEXT, ""]
     certs = certificates(records, HEADLINE_TRACK,
                          [n for n in dict.fromkeys(sec.name for sec in sections)])
+    return verified, sections, certs
+
+
+def _board(records: list[dict], keys=None) -> tuple[str, list[str]]:
+    """The markdown and one warning line per incomplete entry."""
+    records = _typed(records)
+    verified, sections, certs = board(records, keys)
+    out = ["# smcbench leaderboard", "", HEADER, "", STATS_TEXT, ""]
     out += [HEADLINE_TITLE, ""] + headline(records, verified, sections, certs) + [""]
     if certs:
         out += [CERTIFICATION_TITLE, "", CERTIFICATION_TEXT, ""] + certification_lines(
@@ -543,17 +568,47 @@ def summary_tables(sections: list[Section]) -> tuple[list[str], list[str], list[
     return summary, incomplete, warnings
 
 
-def headline(records: list[dict], verified: Callable[[dict], bool] = _never,
-             sections: list[Section] | None = None, certs: dict | None = None) -> list[str]:
-    """Known-k headline (ARI; objects: balanced recovery; retina: pixel-map score) per
-    dataset and method: the README table.
+@dataclass(frozen=True)
+class HeadlineCell:
+    """One cell of the headline table: the row it shows, its mean ± 95 % interval over seeds
+    (``interval``; ``text`` as printed) and its mark (:data:`BEST_MARK`, :data:`UNRANKED_MARK`
+    or none)."""
 
-    A dataset listed in ``HEADLINE_TRACK`` shows that track instead (wall-unknown-k: unknown-k).
-    Each cell is the mean ± 95 % t half-width over seeds; ◆ marks the column's best group and †
-    a method not ranked there (:class:`Section`).  Verified records (``verified(rec)``) make
-    their own rows, marked ✓.  With ``certs`` (:func:`smcbench.certification.certificates`)
-    a last row gives each dataset's certification mark.
-    """
+    row: Row
+    interval: Interval | None
+    text: str
+    mark: str
+
+
+@dataclass(frozen=True)
+class HeadlineEntry:
+    """One row of the headline table: its first row (label, reference, verified), the
+    hyper-parameters shown to tell it from a row of the same label (``params``, plain text, or
+    empty), whether it then also says (private seed, unsigned), and its cells by column (None:
+    no result there)."""
+
+    row: Row
+    params: str
+    unsigned_private: bool
+    cells: tuple[HeadlineCell | None, ...]
+
+
+@dataclass(frozen=True)
+class HeadlineGrid:
+    """The headline table as data: its datasets, the table (:class:`Section`) each column
+    shows, its entries in order, and each column's certification mark (empty without
+    certificates).  :func:`headline` prints it as markdown; the static site as HTML."""
+
+    names: tuple[str, ...]
+    sections: tuple[Section | None, ...]
+    entries: tuple[HeadlineEntry, ...]
+    certification: tuple[str, ...]
+
+
+def headline_grid(records: list[dict], verified: Callable[[dict], bool] = _never,
+                  sections: list[Section] | None = None,
+                  certs: dict | None = None) -> HeadlineGrid:
+    """The headline table's content (:func:`headline`), computed once for every rendering."""
     records = _typed(records)
     names = [n for n in HEADLINE if any(r.dataset.name == n for r in records)]
     if sections is None:
@@ -577,34 +632,55 @@ def headline(records: list[dict], verified: Callable[[dict], bool] = _never,
     taken = defaultdict(int)
     for t in texts.values():
         taken[t] += 1
-    for k, r in first.items():
-        if taken[texts[k]] > 1:               # the same label twice: say which is which
-            params = ", ".join(f"{a}={b}" for a, b in sorted(r.params.items()))
-            texts[k] += (f" ({md_cell(params)})" if params else "") + (
-                UNSIGNED_PRIVATE_MARK if r.private and not r.verified else "")
     order = sorted(entries, key=lambda k: (first[k].reference,
                                            BASELINE_ORDER.index(first[k].label)
                                            if first[k].label in BASELINE_ORDER else 99,
                                            first[k].label, first[k].verified, k))
-    head = ["method"] + [f"{n} {WORLDS[_world(n)].headline_title}" for n in names]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    out = []
     for k in order:
-        cells = [texts[k]]
+        r = first[k]
+        twice = taken[texts[k]] > 1               # the same label twice: say which is which
+        params = ", ".join(f"{a}={b}" for a, b in sorted(r.params.items())) if twice else ""
+        cells: list[HeadlineCell | None] = []
         for j, sec in enumerate(cols):
             row = entries[k].get(j)
             if row is None:
-                cells.append("–")
+                cells.append(None)
                 continue
-            cell = _iv(row.metric(sec.metric))
-            if sec.best_group(row):
-                cell += BEST_MARK
-            elif not row.reference and row not in sec.ranked:
-                cell += UNRANKED_MARK
-            cells.append(cell)
+            vals = row.metric(sec.metric)
+            mark_ = (BEST_MARK if sec.best_group(row) else
+                     UNRANKED_MARK if not row.reference and row not in sec.ranked else "")
+            cells.append(HeadlineCell(row, t_interval(vals), _iv(vals), mark_))
+        out.append(HeadlineEntry(r, params, twice and r.private and not r.verified, tuple(cells)))
+    marks = tuple(mark(certs.get(n)) for n in names) if certs else ()
+    return HeadlineGrid(tuple(names), tuple(cols), tuple(out), marks)
+
+
+def headline(records: list[dict], verified: Callable[[dict], bool] = _never,
+             sections: list[Section] | None = None, certs: dict | None = None) -> list[str]:
+    """Known-k headline (ARI; objects: balanced recovery; retina: pixel-map score) per
+    dataset and method: the README table.
+
+    A dataset listed in ``HEADLINE_TRACK`` shows that track instead (wall-unknown-k: unknown-k).
+    Each cell is the mean ± 95 % t half-width over seeds; ◆ marks the column's best group and †
+    a method not ranked there (:class:`Section`).  Verified records (``verified(rec)``) make
+    their own rows, marked ✓.  With ``certs`` (:func:`smcbench.certification.certificates`)
+    a last row gives each dataset's certification mark.
+    """
+    grid = headline_grid(records, verified, sections, certs)
+    head = ["method"] + [f"{n} {WORLDS[_world(n)].headline_title}" for n in grid.names]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for e in grid.entries:
+        r = e.row
+        text = (f"*{md_cell(r.label)}*" if r.reference else md_cell(r.label)) + (
+            " ✓" if r.verified else "")
+        text += (f" ({md_cell(e.params)})" if e.params else "") + (
+            UNSIGNED_PRIVATE_MARK if e.unsigned_private else "")
+        cells = [text] + ["–" if c is None else c.text + c.mark for c in e.cells]
         lines.append("| " + " | ".join(cells) + " |")
-    if certs:
-        lines.append("| certification | " + " | ".join(md_cell(mark(certs.get(n)))
-                                                     for n in names) + " |")
+    if grid.certification:
+        lines.append("| certification | " + " | ".join(md_cell(m) for m in grid.certification)
+                     + " |")
     return lines
 
 
