@@ -253,6 +253,7 @@ class Table:
     href: str = ""
     foot: list[str] | None = None
     tracks: tuple[str, ...] = ()
+    metrics: tuple[str, ...] = ()
 
 
 #: a section's rows and plain cells (:func:`section_cells`), computed once per site
@@ -276,7 +277,8 @@ def _section_table(sec: Section, cells_of: Cells, root: str, link_dataset: bool)
 def _headline_table(records: list[Record], verified, sections: list[Section],
                     certs: dict[str, Certificate]) -> Table:
     grid = headline_grid(records, verified, sections, certs)
-    head = ["method"] + [f"{n} {WORLDS[resolve(n).world].headline_title}" for n in grid.names]
+    head = ["method"] + list(grid.names)
+    metrics = [WORLDS[resolve(n).world].headline_title for n in grid.names]
     tracks = [HEADLINE_TRACK.get(n, "known-k") for n in grid.names]
     rows = []
     for e in grid.entries:
@@ -292,7 +294,7 @@ def _headline_table(records: list[Record], verified, sections: list[Section],
                      "reference": e.row.reference, "shortcut": False, "id": "",
                      "cells": cells})
     return Table("Headline", "", head, rows, foot=list(grid.certification) or None,
-                 tracks=tuple(tracks))
+                 tracks=tuple(tracks), metrics=tuple(metrics))
 
 
 def _per_seed_table(sec: Section, cells: Cells, root: str) -> Table:

@@ -1,0 +1,157 @@
+"""The static site in a real browser: headless Chromium (the system's, Debian's package) opens
+the generated site from disk, sorts the headline by a column, filters, follows a cell's link
+to its dataset page and checks what it shows; a screenshot of each page type is written to
+``tests/artifacts/`` (git-ignored).  Without Chromium, chromedriver or selenium the test skips,
+unless ``SMCBENCH_REQUIRE_BROWSER=1`` (set by ``.ci/run``) makes that a failure."""
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import pytest
+
+from smcbench.leaderboard import load_records
+from smcbench.site import build_site, method_page
+
+from conftest import ROOT
+
+CHROMIUM, CHROMEDRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
+ARTIFACTS = ROOT / "tests" / "artifacts"
+FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync", "--no-first-run",
+         "--window-size=1400,1000")
+
+
+def _missing() -> str | None:
+    for path in (CHROMIUM, CHROMEDRIVER):
+        if not os.access(path, os.X_OK):
+            return f"{path} not found (apt-get install -y chromium chromium-driver)"
+    try:
+        import selenium  # noqa: F401
+    except ImportError:
+        return "selenium not installed (pip install -e '.[test]')"
+    return None
+
+
+@pytest.fixture(scope="module")
+def browser():
+    why = _missing()
+    if why:
+        if os.environ.get("SMCBENCH_REQUIRE_BROWSER") == "1":
+            pytest.fail(f"SMCBENCH_REQUIRE_BROWSER=1 but {why}")
+        pytest.skip(why)
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+    profile = tempfile.mkdtemp(prefix="smcbench-chromium-")
+    options = webdriver.ChromeOptions()
+    options.binary_location = CHROMIUM
+    for flag in FLAGS + (f"--user-data-dir={profile}",):
+        options.add_argument(flag)
+    driver = webdriver.Chrome(service=Service(executable_path=CHROMEDRIVER), options=options)
+    driver.set_page_load_timeout(60)
+    try:
+        yield driver
+    finally:
+        driver.quit()
+        shutil.rmtree(profile, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("browser") / "site"
+    build_site([rec for _, rec in load_records(ROOT / "results")], out, ROOT / "docs")
+    return out
+
+
+def _column(driver, table_id: str, column: int) -> list[str]:
+    return driver.execute_script(
+        "return Array.from(document.getElementById(arguments[0]).tBodies[0].rows)"
+        ".filter(r => r.offsetParent !== null)"
+        ".map(r => r.cells[arguments[1]].textContent.trim());", table_id, column)
+
+
+def _shot(driver, name: str) -> Path:
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    path = ARTIFACTS / f"site-{name}.png"
+    assert driver.save_screenshot(str(path)), path
+    return path
+
+
+def _lead(text: str) -> float:
+    return float(text.split(" ")[0])
+
+
+def test_the_site_sorts_filters_and_links_in_a_real_browser(browser, site):
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import Select
+    d = browser
+    d.get((site / "index.html").as_uri())
+    assert d.title == "smcbench leaderboard"
+    assert d.find_element(By.CSS_SELECTOR, "h1").text == "smcbench leaderboard"
+    head = d.find_elements(By.CSS_SELECTOR, "#headline-table thead th")
+    assert head[1].text.split() == ["wall", "ARI"]
+    before = _column(d, "headline-table", 0)
+    assert before[:3] == ["spectral", "markov", "modularity"]    # the leaderboard's order
+    _shot(d, "leaderboard")
+
+    head[1].find_element(By.TAG_NAME, "button").click()          # wall ARI, high to low
+    names, scores = _column(d, "headline-table", 0), _column(d, "headline-table", 1)
+    assert head[1].get_attribute("aria-sort") == "descending"
+    wall = [_lead(s) for s in scores if s != "–"]
+    assert wall == sorted(wall, reverse=True) and names != before
+    assert names[0].startswith("@truth") and names[1].startswith("StickyHMM")
+    head[1].find_element(By.TAG_NAME, "button").click()          # again: low to high
+    wall = [_lead(s) for s in _column(d, "headline-table", 1)]
+    assert wall == sorted(wall) and head[1].get_attribute("aria-sort") == "ascending"
+    assert head[2].get_attribute("aria-sort") is None
+    head[2].find_element(By.TAG_NAME, "button").click()          # objects: StickyHMM has none
+    objects = _column(d, "headline-table", 2)
+    assert objects[-1] == "–" and _column(d, "headline-table", 0)[-1] == "StickyHMM"
+    assert head[1].get_attribute("aria-sort") is None
+    head[0].find_element(By.TAG_NAME, "button").click()          # by name, A to Z
+    names = _column(d, "headline-table", 0)
+    assert names == sorted(names, key=str.lower) or names == sorted(names)
+
+    refs = d.find_element(By.ID, "filter-references")
+    refs.click()                                                 # hide the reference rows
+    shown = _column(d, "headline-table", 0)
+    assert sorted(shown) == sorted(["spectral", "markov", "modularity", "StickyHMM"])
+    refs.click()
+    Select(d.find_element(By.ID, "filter-track")).select_by_value("unknown-k")
+    visible = [s.get_attribute("data-track") for s in
+               d.find_elements(By.CSS_SELECTOR, "section.table-section") if s.is_displayed()]
+    assert visible and set(visible) == {"unknown-k"}
+    assert [h.text.split()[0] for h in head if h.is_displayed()][1:] == ["wall-unknown-k"]
+    Select(d.find_element(By.ID, "filter-track")).select_by_value("")
+
+    d.find_element(By.CSS_SELECTOR, "#headline-table tbody tr:first-child a.method")
+    cell = next(r for r in d.find_elements(By.CSS_SELECTOR, "#headline-table tbody tr")
+                if r.find_element(By.TAG_NAME, "th").text == "spectral")
+    link = cell.find_elements(By.TAG_NAME, "td")[0].find_element(By.TAG_NAME, "a")
+    value = link.text
+    link.click()                                                 # to its per-seed values
+    assert d.current_url.split("#")[0] == (site / "datasets" / "wall.html").as_uri()
+    assert d.find_element(By.CSS_SELECTOR, "h1").text.startswith("wall v")
+    anchor = d.current_url.split("#")[1]
+    row = d.find_element(By.ID, anchor)
+    assert row.is_displayed() and "spectral" in row.text and value.rstrip(" ◆") in row.text
+    assert len(row.find_elements(By.TAG_NAME, "td")) == 1 + 5 + 1   # rank, 5 seeds, mean
+    cert = d.find_element(By.CSS_SELECTOR, "#certification h2").text
+    assert cert == "Certification: certified"
+    assert d.find_element(By.CSS_SELECTOR, "#figures img").get_attribute("naturalWidth") != "0"
+    d.set_window_size(1400, 1700)
+    d.execute_script("window.scrollTo(0, 0)")
+    _shot(d, "dataset")
+    d.set_window_size(1400, 1000)
+
+    d.get((site / "datasets" / "objects.html").as_uri())
+    assert "uncertified (@shortcut-static)" in d.find_element(By.CSS_SELECTOR,
+                                                             "#certification h2").text
+    d.get((site / method_page("spectral")).as_uri())
+    assert d.find_element(By.CSS_SELECTOR, "h1").text == "spectral"
+    assert "code SHA-256" in d.find_element(By.CSS_SELECTOR, "dl.facts").text
+    assert len(_column(d, "method-runs", 0)) == len([
+        1 for _, r in load_records(ROOT / "results") if r["method"]["name"] == "spectral"])
+    _shot(d, "method")
