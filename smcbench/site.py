@@ -36,10 +36,10 @@ from .certification import (BITS_MARGIN, CERTIFICATION_TEXT, HEADLINE_MARGIN, SH
 from .describe import known_k
 from .files import atomic_write
 from .evaluation.references import REFERENCES
-from .leaderboard import (BASELINE_ORDER, DIGITS, HEADER, HEADLINE, HEADLINE_TRACK,
+from .leaderboard import (BASELINE_ORDER, BEST_MARK, DIGITS, HEADLINE, HEADLINE_TRACK,
                           PREDICTION_ONLY, STATS_TEXT, UNSIGNED_PRIVATE_MARK, VERIFIED_MARK,
-                          LeaderboardError, Row, Section, board, headline_grid, md_cell, section_cells,
-                          section_head, verifier)
+                          LeaderboardError, Row, Section, board, headline_grid, md_cell,
+                          section_cells, section_head)
 from .records import Record, slug
 from .spec import DatasetSpec, resolve, standard_names
 from .statistics import t_interval
@@ -267,8 +267,7 @@ def _section_table(sec: Section, cells_of: Cells, root: str, link_dataset: bool)
                      "shortcut": row.name.startswith(SHORTCUT_PREFIX),
                      "id": "" if link_dataset else f"row-{sec.track}-{_tag(row.key)}",
                      "cells": [Cell(c, _lead(c), best=(i == 2 and sec.best_group(row)))
-                               for i, c in enumerate(cells) if i != 1],
-                     "rank_sort": _lead(cells[0]) or ("1e9" if cells[0] == "ref" else "1e10")})
+                               for i, c in enumerate(cells) if i != 1]})
     head = section_head(sec.world)
     return Table(f"{sec.name} — {sec.track}", sec.track, head, rows,
                  href=f"{root}datasets/{sec.name}.html" if link_dataset else "")
@@ -289,7 +288,7 @@ def _headline_table(records: list[Record], verified, sections: list[Section],
                 continue
             cells.append(Cell(c.text + c.mark, _num(c.interval.mean) if c.interval else "",
                               f"datasets/{n}.html#{row_anchor(t, c.row)}",
-                              best=bool(c.mark.strip() == "◆")))
+                              best=c.mark == BEST_MARK))
         rows.append({"method": MethodCell.of(e.row, "", e.params, e.unsigned_private),
                      "reference": e.row.reference, "shortcut": False, "id": "",
                      "cells": cells})
@@ -330,6 +329,7 @@ def _method_pages(records: list[Record], sections: list[Section],
     by_name: dict[str, list[Record]] = defaultdict(list)
     for r in records:
         by_name[r.method.name].append(r)
+    headline_of = {sec.name: sec.metric for sec in sections}
     rows_of: dict[str, list[tuple[Section, Row, list[str]]]] = defaultdict(list)
     for sec in sections:
         for row, cells in cells_of[(sec.name, sec.track)]:
@@ -349,13 +349,14 @@ def _method_pages(records: list[Record], sections: list[Section],
                           "href": f"../datasets/{sec.name}.html#{row_anchor(sec.track, row)}"})
         runs = []
         for r in sorted(recs, key=lambda r: (r.dataset.name, r.track, r.seed, r.digest)):
-            metric = WORLDS[resolve(r.dataset.name).world].headline
+            metric = headline_of[r.dataset.name]
+            value = r.metric(metric)
             err = f"{r.error.stage}: {r.error.message}" if r.error else ""
             runs.append({"dataset": r.dataset.name, "track": r.track, "seed": r.seed,
                          "private": r.dataset.private, "status": r.status,
-                         "params": ", ".join(f"{k}={v}" for k, v in sorted(r.method.params.items())),
-                         "score": _cell(r.metric(metric) if isinstance(r.metric(metric), (int, float))
-                                        else None),
+                         "params": ", ".join(f"{k}={v}" for k, v in
+                                             sorted(r.method.params.items())),
+                         "score": _cell(value if isinstance(value, (int, float)) else None),
                          "metric": metric, "fit": _cell(r.timing.get("fit_s"), 1),
                          "memory": _cell(r.timing.get("peak_memory_mb"), 0),
                          "code": r.method.code_sha256, "error": err})
@@ -427,7 +428,7 @@ def site_files(records: Iterable[Record | dict], figures: Path | None = None,
 
     page("index.html", "index.html", title="smcbench leaderboard",
          headline=_headline_table(recs, verified, sections, certs) if recs else None,
-         certs=certs, certification_text=CERTIFICATION_TEXT, header=HEADER, stats=STATS_TEXT,
+         certs=certs, certification_text=CERTIFICATION_TEXT, stats=STATS_TEXT,
          tables=[_section_table(s, cells, "", True) for s in sections], tracks=TRACKS)
     for name in names:
         page(f"datasets/{name}.html", "dataset.html", title=f"{name} — smcbench",

@@ -11,7 +11,7 @@ from smcbench.cli import build_parser
 from conftest import run_main
 
 COMMANDS = ["datasets", "cards", "generate", "verify", "info", "export", "leaderboard",
-            "reproduce", "keygen", "plot", "evaluate"]
+            "site", "reproduce", "keygen", "plot", "evaluate"]
 
 
 def _commands() -> dict:
@@ -58,6 +58,7 @@ def test_each_command_has_help(command, capsys):
     (["export", "--foxglove", "in.mcap", "out.mcap", "--max-steps", "0"],
      "argument --max-steps: invalid value '0'"),
     (["keygen"], "the following arguments are required: --out"),
+    (["site", "--out"], "argument --out: expected one argument (see smcbench site --help)"),
     (["verify", "--frobnicate", "x"], "unrecognized arguments: --frobnicate"),
 ])
 def test_usage_errors_are_one_line_with_exit_code_2(args, needle, capsys, tmp_path, monkeypatch):
