@@ -47,7 +47,7 @@ import json
 
 import pytest
 
-from smcbench.leaderboard import board, headline, load_records
+from smcbench.leaderboard import board, headline, load_records, section_table
 from smcbench.records import seal
 from smcbench.site import GENERATOR, build_site, method_page, site_files
 
@@ -112,6 +112,22 @@ def test_the_site_headline_prints_the_leaderboards_cells_and_certification(commi
         assert got[1:] == want[1:]                          # every interval, ◆, †, the marks
         assert want[0].strip("*").replace("\\", "") == got[0]
     assert rows[-1][0] == "certification" and "uncertified (@shortcut-static)" in rows[-1]
+
+
+def test_every_table_of_the_site_prints_the_leaderboards_ranks_p_values_and_intervals(committed):
+    recs, files = committed
+    verified, sections, _ = board(recs)
+    tables = _parse(files["index.html"]).rows
+    assert len(sections) > 40
+    for i, sec in enumerate(sections, 1):
+        md = [[c.strip() for c in line.strip("|").split(" | ")]
+              for line in section_table(sec.name, sec.track, [], verified, sec)[0][2:]]
+        got = tables[f"table-{i}"][1:]
+        assert len(got) == len(md), sec.heading
+        for g, w in zip(got, md):
+            assert g[:1] + g[2:] == w[:1] + w[2:], sec.heading     # all but the method's cell
+    ranks = {row[0] for k, t in tables.items() if k and k.startswith("table-") for row in t[1:]}
+    assert {"1=", "ref"} <= ranks                                  # shared ranks, references
 
 
 def test_every_headline_cell_links_to_its_per_seed_values(committed):

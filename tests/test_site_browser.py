@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
@@ -35,13 +36,29 @@ def _missing() -> str | None:
     return None
 
 
-@pytest.fixture(scope="module")
-def browser():
+def _require_browser() -> None:
+    """Skip without a browser, or fail when ``SMCBENCH_REQUIRE_BROWSER=1`` asks for one."""
     why = _missing()
     if why:
         if os.environ.get("SMCBENCH_REQUIRE_BROWSER") == "1":
             pytest.fail(f"SMCBENCH_REQUIRE_BROWSER=1 but {why}")
         pytest.skip(why)
+
+
+def test_a_missing_browser_skips_unless_ci_requires_it(monkeypatch):
+    monkeypatch.setattr(sys.modules[__name__], "CHROMIUM", "/nonexistent/chromium")
+    monkeypatch.delenv("SMCBENCH_REQUIRE_BROWSER", raising=False)
+    with pytest.raises(pytest.skip.Exception, match="/nonexistent/chromium not found"):
+        _require_browser()
+    monkeypatch.setenv("SMCBENCH_REQUIRE_BROWSER", "1")
+    with pytest.raises(pytest.fail.Exception, match="SMCBENCH_REQUIRE_BROWSER=1 but "
+                                                    "/nonexistent/chromium not found"):
+        _require_browser()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    _require_browser()
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
     profile = tempfile.mkdtemp(prefix="smcbench-chromium-")
