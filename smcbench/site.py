@@ -305,7 +305,7 @@ def _per_seed_table(sec: Section, cells: Cells, root: str) -> Table:
         scores = ({} if row.reference and row.label in PREDICTION_ONLY
                   else row.scores(sec.metric))
         failed = {r.seed for r in row.recs if not r.ok}
-        cells = [Cell(cells_of[row][0], _lead(cells_of[row][0]) or "1e9")]
+        cells = [Cell(cells_of[row][0], _lead(cells_of[row][0]))]
         cells += [Cell("failed" if s in failed else _cell(scores.get(s), DIGITS),
                        _num(scores.get(s))) for s in seeds]
         cells.append(Cell(cells_of[row][2], _lead(cells_of[row][2]), best=sec.best_group(row)))
