@@ -24,7 +24,7 @@ from .worlds import WORLDS, World
 PER_SEED_TAG = 0x9E75EED
 
 EVALUATION_DEFAULTS = {"alpha": "heldout", "time_limit_s": 1800, "memory_limit_mb": 8192,
-                       "threads": 1, "seeds": [0, 1, 2, 3, 4]}
+                       "threads": 1, "seeds": list(range(10))}
 
 
 #: the roles a dataset can have (see :attr:`DatasetSpec.role`)

@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     with ProcessPoolExecutor(max(1, args.workers)) as pool:
         for name in names:
             raw = json.loads((ROOT / "datasets" / f"{name}.json").read_text())
-            for seed in raw.get("evaluation", {}).get("seeds", [0, 1, 2, 3, 4]):
+            for seed in raw.get("evaluation", {}).get("seeds", list(range(10))):
                 jobs[name, seed] = pool.submit(_content, name, seed)
         for name in names:
             path = ROOT / "datasets" / f"{name}.json"
