@@ -2,7 +2,9 @@
 contingencies?
 
 A dataset is *certified* when, on every seed, the best shortcut (the highest ``@shortcut-*``
-row, :mod:`smcbench.shortcuts`) stays at least :data:`HEADLINE_MARGIN` below the best method
+row, :mod:`smcbench.shortcuts`, ``@shortcut-static-best`` among them: the best static
+candidate on the test truth, whose record also carries the highest bits gained of any
+candidate, ``bits_gained.best`` in its summary) stays at least :data:`HEADLINE_MARGIN` below the best method
 of the table that uses the sensorimotor structure (a baseline or a submission, never a
 reference row) in the dataset's headline metric, and gains at least :data:`BITS_MARGIN` bits
 per query less than it in prediction.  On a ``challenge`` dataset, where that method is meant to
@@ -129,6 +131,30 @@ def _best(recs: list[Any], key: str) -> Best:
     return Best(label, float(value))
 
 
+#: what a shortcut record's summary may add to a metric: the best of its candidates
+ENVELOPE = {"bits_gained": "bits_gained.best"}
+
+
+def shortcut_value(rec: Any, key: str) -> float | None:
+    """A shortcut record's value of metric ``key``: the larger of the metric and of the best
+    candidate's value its summary reports (``@shortcut-static-best``'s bits envelope)."""
+    vals = [rec.metric(key)]
+    summary = (getattr(rec, "raw", None) or {}).get("summary") or {}
+    if key in ENVELOPE:
+        vals.append(summary.get(ENVELOPE[key]))
+    vals = [float(v) for v in vals
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and v == v]
+    return max(vals) if vals else None
+
+
+def _best_shortcut(recs: list[Any], key: str) -> Best:
+    vals = [(v, r.method.label) for r in recs if (v := shortcut_value(r, key)) is not None]
+    if not vals:
+        return Best(None, None)
+    value, label = max(vals, key=lambda v: (v[0], v[1]))
+    return Best(label, float(value))
+
+
 def _bound(recs: list[Any], names: tuple[str, ...], key: str) -> Best:
     for name in names:
         got = [r for r in recs if r.method.name == name]
@@ -159,8 +185,8 @@ def certify(name: str, role: str, headline: str, track: str, records: Iterable[A
         else:
             methods = [r for r in rs if not r.method.reference]
             side, side_bits = _best(methods, headline), _best(methods, "bits_gained")
-        checks.append(SeedCheck(seed, side, _best(cuts, headline), side_bits,
-                                _best(cuts, "bits_gained")))
+        checks.append(SeedCheck(seed, side, _best_shortcut(cuts, headline), side_bits,
+                                _best_shortcut(cuts, "bits_gained")))
     if not checks or not all(c.complete for c in checks):
         status = INCOMPLETE
     else:
@@ -224,7 +250,9 @@ def certification_lines(certs: Mapping[str, Certificate],
 
 CERTIFICATION_TEXT = (
     f"A dataset is certified when, on every seed, the best shortcut (`@shortcut-*`: "
-    f"methods that by construction cannot discover contingencies) stays at least "
+    f"methods that by construction cannot discover contingencies, and "
+    f"`@shortcut-static-best`, the best of the static candidates on the test truth, "
+    f"in either measure) stays at least "
     f"{HEADLINE_MARGIN} below the best method of its table that uses the sensorimotor structure "
     f"(a baseline or a submission) in the headline metric, and gains at least {BITS_MARGIN} "
     f"bits per query less than it; on a challenge dataset the margins are measured against its "

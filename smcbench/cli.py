@@ -369,7 +369,8 @@ def _add_evaluation_commands(sub: Any) -> None:
                         "the truth; not a bound), @chance, @marginal, @simulator (the world's own "
                         "predictive distribution), the shortcut suite @shortcut-static, "
                         "@shortcut-lookup, @shortcut-description, @shortcut-sensor, "
-                        "@shortcut-time, and @bound-single-reading")
+                        "@shortcut-time, @shortcut-static-best (the best static candidate on the "
+                        "test truth: an envelope, not a method), and @bound-single-reading")
     s.add_argument("--dataset", required=True, metavar="NAME", help="standard dataset name or 'all'")
     s.add_argument("--seeds", default="0", help="instance seeds, e.g. 0-4 or 0,3 (default 0)")
     g = s.add_mutually_exclusive_group()

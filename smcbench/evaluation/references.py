@@ -9,6 +9,10 @@
 * ``@marginal`` — outputs that say nothing (one contingency), the prediction baseline;
 * ``@shortcut-*`` — the shortcut suite (:mod:`smcbench.shortcuts`): methods that by
   construction cannot discover contingencies, given exactly what a method is given;
+* ``@shortcut-static-best`` — the best of the static candidates on the test truth
+  (:func:`static_best_outputs`): an upper envelope of the single-reading clusterings, not a
+  method (choosing by the test truth is the evaluator's privilege), so that certification
+  measures the strongest shortcut a sceptic could build, not the one stability happens to pick;
 * ``@bound-single-reading`` — each step's Bayes-optimal label from its own reading alone
   (:meth:`smcbench.worlds.base.World.single_reading_bound`; where a world has none, the truth).
 * ``@simulator`` — the world's own predictive distribution of each query's outcome given the
@@ -29,8 +33,10 @@ from .instance import Instance
 
 #: the single-reading bound row
 BOUND_SINGLE_READING = "@bound-single-reading"
+#: the envelope of the static candidates (chosen on the test truth)
+STATIC_BEST = "@shortcut-static-best"
 REFERENCES = ("@truth", "@state-majority", "@chance", "@marginal", "@simulator",
-              *SHORTCUTS, BOUND_SINGLE_READING)
+              *SHORTCUTS, STATIC_BEST, BOUND_SINGLE_READING)
 #: reference rows that were renamed, and their current names
 RENAMED = {"@oracle": "@state-majority"}
 #: the @chance row's stream, spawned from the evaluation seed
@@ -55,11 +61,12 @@ def reference_outputs(name: str, inst: Instance, seed: int,
     world = inst.world
     n_train, n_test = len(inst.train), len(inst.test)
     if name in SHORTCUTS:
-        k = world.n_contingencies if track == "known-k" else None
-        given = Given(inst.train, inst.test, inst.queries, inst.train.description, k, seed)
         from threadpoolctl import threadpool_limits
         with threadpool_limits(1):
-            out = shortcut_outputs(name, given, world.structure_free_outputs(n_train, n_test))
+            out = shortcut_outputs(name, _given(inst, seed, track),
+                                   world.structure_free_outputs(n_train, n_test))
+    elif name == STATIC_BEST:
+        out = static_best_outputs(inst, seed, track)
     elif name == BOUND_SINGLE_READING:
         out = single_reading_outputs(inst)
     elif name == "@truth":
@@ -86,6 +93,49 @@ def reference_outputs(name: str, inst: Instance, seed: int,
     out["labels_train"] = np.asarray(out["labels_train"], np.int64)
     out["labels_test"] = np.asarray(out["labels_test"], np.int64)
     return out
+
+
+def _given(inst: Instance, seed: int, track: str) -> Given:
+    """What a method's job holds on ``track`` (the number of contingencies on known-k only)."""
+    k = inst.world.n_contingencies if track == "known-k" else None
+    return Given(inst.train, inst.test, inst.queries, inst.train.description, k, seed)
+
+
+def static_best_outputs(inst: Instance, seed: int, track: str) -> dict[str, Any]:
+    """The ``@shortcut-static-best`` row: of the static candidates' labellings (each fitted
+    on train without truth, :func:`smcbench.shortcuts.static.candidate_labels`), the one
+    that scores highest on the test truth in the headline metric (then ARI, then bits).  Its
+    ``summary`` names it, gives every candidate's headline value and the highest bits gained
+    of any candidate (``bits_gained.best``), which certification counts as this row's bits."""
+    import math
+
+    from threadpoolctl import threadpool_limits
+
+    from ..shortcuts.static import candidate_labels
+    from .scoring import score
+    world = inst.world
+    base = world.structure_free_outputs(len(inst.train), len(inst.test))
+    with threadpool_limits(1):
+        labels = candidate_labels(_given(inst, seed, track))
+    alpha = inst.dataset.spec.evaluation["alpha"]
+
+    def num(v: Any) -> float:
+        return float(v) if isinstance(v, (int, float)) and math.isfinite(v) else -math.inf
+    scored = {}
+    for cand, lab in labels.items():
+        out = dict(base, **lab)
+        m = score(inst, out, alpha)
+        scored[cand] = (out, (num(m.get(world.headline)), num(m.get("ari")),
+                              num(m.get("bits_gained"))))
+    best = max(scored, key=lambda c: scored[c][1])
+    bits = max(scored, key=lambda c: scored[c][1][2])
+    summary: dict[str, Any] = {"candidate": best, "chosen_by": "test truth (an envelope)"}
+    if math.isfinite(scored[bits][1][2]):
+        summary.update({"bits_gained.best": round(scored[bits][1][2], 6),
+                        "bits_gained.best_candidate": bits})
+    summary.update({f"{world.headline}.{c}": round(v[1][0], 6) for c, v in scored.items()
+                    if math.isfinite(v[1][0])})
+    return dict(scored[best][0], summary=summary)
 
 
 def single_reading_outputs(inst: Instance) -> dict[str, Any]:
