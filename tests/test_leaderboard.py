@@ -53,6 +53,7 @@ def quick_results(tmp_path_factory):
     scores = {"@truth": 1.0, "@state-majority": 0.875, "@chance": 0.01, "@marginal": 0.0,
               "@simulator": 1.0, "@bound-single-reading": 0.95}
     scores.update({name: 0.02 * (i + 1) for i, name in enumerate(SHORTCUTS)})
+    scores["@shortcut-static-best"] = 0.12                 # the envelope: above every shortcut
     for label in REFERENCES:
         for dataset in QUICK_DATASETS:
             for track in TRACKS:

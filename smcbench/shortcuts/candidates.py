@@ -90,10 +90,15 @@ def gmm_of(factor: int):
     ``factor`` * k components (more components than groups: a finer partition can score
     higher on an uneven world)."""
     def fit(part: Part, k: int, seed: int) -> Labeller:
+        import warnings
+
+        from sklearn.exceptions import ConvergenceWarning
         from sklearn.mixture import GaussianMixture
         x, feat = _scaled(part, _both)
-        gm = GaussianMixture(factor * k, covariance_type="full", n_init=1, reg_covar=1e-5,
-                             max_iter=40, tol=1e-3, random_state=seed).fit(x)
+        with warnings.catch_warnings():                 # capped iterations: by design
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            gm = GaussianMixture(factor * k, covariance_type="full", n_init=1, reg_covar=1e-5,
+                                 max_iter=40, tol=1e-3, random_state=seed).fit(x)
         return lambda s, m: gm.predict(feat(s, m)).astype(np.int64)
     return fit
 
