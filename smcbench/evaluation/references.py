@@ -140,7 +140,15 @@ def static_best_outputs(inst: Instance, seed: int, track: str) -> dict[str, Any]
 
 def single_reading_outputs(inst: Instance) -> dict[str, Any]:
     """The ``@bound-single-reading`` row: each split labelled by the world's single-reading
-    bound; a world without one (no per-step truth) gets the truth's outputs."""
+    bound; a world without one (no per-step truth) gets the truth's outputs.
+
+    Where a world has no posterior of its own (the default of
+    :meth:`smcbench.worlds.base.World.single_reading_bound`), the bound is the majority truth
+    label per distinct reading *of the scored split itself*: the best any function of the
+    reading can do on that sample, so a valid upper bound; where every reading is distinct
+    (a noisy continuous sensor) it is the truth, valid but vacuous.  A majority estimated on
+    train truth and applied to test readings would be tighter but no bound (it cannot label
+    an unseen reading, and estimation error lets a single-reading method beat it)."""
     world = inst.world
     setup = inst.train_truth.setup
     labels = {split: world.single_reading_bound(setup, obs, truth.steps)
