@@ -112,7 +112,7 @@ def pca_kmeans(part: Part, k: int, seed: int, dims: int = 8) -> Labeller:
     return lambda s, m: km.predict(feat(s, m) @ proj).astype(np.int64)
 
 
-def rff_kmeans(part: Part, k: int, seed: int, width: int = 32) -> Labeller:
+def rff_kmeans(part: Part, k: int, seed: int, width: int = 64) -> Labeller:
     """Candidate: k-means of random Fourier features of standardised readings (an RBF kernel
     k-means of bandwidth ~ the readings' spread per dimension / 2)."""
     x, feat = _scaled(part, _both)
@@ -370,16 +370,16 @@ class Candidate:
 CANDIDATES: dict[str, Candidate] = {
     "kmeans": Candidate(lambda g, r: True, kmeans_of(_both)),
     "gmm": Candidate(lambda g, r: dims(g) <= 16, gmm_of(1), 4_000),
-    "gmm-2k": Candidate(lambda g, r: dims(g) <= 4, gmm_of(2), 1_000),
+    "gmm-2k": Candidate(lambda g, r: dims(g) <= 4, gmm_of(2), 2_500),
     "sensor-kmeans": Candidate(lambda g, r: True, kmeans_of(_sensor)),
     "pca-kmeans": Candidate(lambda g, r: dims(g) > 8, pca_kmeans),
-    "rff-kmeans": Candidate(lambda g, r: True, rff_kmeans, 3_000),
+    "rff-kmeans": Candidate(lambda g, r: True, rff_kmeans, 4_000),
     "quantile-sensor": Candidate(lambda g, r: True, quantile_sensor),
     "quantile-grid": Candidate(lambda g, r: motor_dims(g) >= 1, quantile_grid),
     "hdbscan": Candidate(lambda g, r: dims(g) <= 16, hdbscan, 3_000),
     "radius": Candidate(lambda g, r: dims(g) <= 4, radius),
     "knn-spectral": Candidate(lambda g, r: dims(g) <= 16, knn_spectral, 2_000),
-    "tangent": Candidate(lambda g, r: dims(g) == 2 and motor_dims(g) == 1, tangent, 4_000),
+    "tangent": Candidate(lambda g, r: dims(g) == 2 and motor_dims(g) == 1, tangent, 6_000),
     "wall-invariant": Candidate(lambda g, r: g.form == "continuous" and dims(g) == 2
                                 and motor_dims(g) == 1, kmeans_of(_wall_invariant)),
     "sorted-values": Candidate(lambda g, r: r and dims(g) - motor_dims(g) >= 4,

@@ -15,7 +15,7 @@ from .common import nearest_label, rng_for
 
 #: LOBPCG's tolerance and iteration cap (the embedding only feeds a k-means)
 EIG_TOL = 1e-4
-EIG_ITER = 80
+EIG_ITER = 150
 
 
 def components(w: sp.spmatrix) -> np.ndarray:
