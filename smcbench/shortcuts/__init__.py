@@ -4,7 +4,10 @@ contingencies, computed by the evaluator on every dataset and scored like a meth
 Each shortcut receives exactly what a submitted method receives (:class:`.common.Given`) and
 nothing else, and is a deterministic function of it and the evaluation seed:
 
-* ``@shortcut-static`` — the most stable clustering of single readings (:mod:`.static`);
+* ``@shortcut-static`` — the most stable clustering of single readings (:mod:`.static`, its
+  candidates in :mod:`.candidates`); the evaluator also publishes the best candidate on the
+  test truth as ``@shortcut-static-best`` (an envelope, not a method: it reads truth, so it
+  lives in :mod:`smcbench.evaluation.references`, not in this suite);
 * ``@shortcut-lookup`` — prediction queries looked up in the observations (:mod:`.lookup`);
 * ``@shortcut-description`` — the description and command ids only (:mod:`.blind`);
 * ``@shortcut-sensor`` — sensor values alone (:mod:`.blind`);
