@@ -60,7 +60,7 @@ def test_candidates_apply_by_the_readings_form_never_the_worlds_name():
     on_wall = {n for n, c in CANDIDATES.items() if c.applies(wall, False)}
     on_objects = {n for n, c in CANDIDATES.items() if c.applies(objects, True)}
     assert {"wall-invariant", "tangent"} <= on_wall and "shared-values" not in on_wall
-    assert {"shared-values", "frequency", "sorted-values"} <= on_objects
+    assert {"shared-values", "frequency", "recurring"} <= on_objects
     assert "wall-invariant" not in on_objects
 
 

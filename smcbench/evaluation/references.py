@@ -121,8 +121,15 @@ def static_best_outputs(inst: Instance, seed: int, track: str) -> dict[str, Any]
 
     def num(v: Any) -> float:
         return float(v) if isinstance(v, (int, float)) and math.isfinite(v) else -math.inf
-    scored = {}
+    scored: dict[str, tuple[dict[str, Any], tuple[float, float, float]]] = {}
+    seen: dict[bytes, str] = {}                      # candidates that label alike score alike
     for cand, lab in labels.items():
+        both = np.concatenate([lab["labels_train"], lab["labels_test"]])
+        key = np.unique(both, return_inverse=True)[1].astype(np.int64).tobytes()
+        if key in seen:
+            scored[cand] = scored[seen[key]]
+            continue
+        seen[key] = cand
         out = dict(base, **lab)
         m = score(inst, out, alpha)
         scored[cand] = (out, (num(m.get(world.headline)), num(m.get("ari")),

@@ -15,8 +15,11 @@ number of readings it is fitted on, kept small so that a fit takes well under a 
 * the known tricks of the standard worlds, chosen by the body's form: k-means of the flat
   wall's invariant ``s cos(theta)``; where readings recur exactly (a discrete sensor), the
   "recurring patch vs background" split, the components of recurring patches that share
-  sensor values, k-means of each patch's sorted values (its texture's value histogram, blind
-  to where in the patch), and quantile bins of how often a reading recurs.
+  sensor values, and quantile bins of how often a reading recurs.
+
+A candidate marked ``ranked=False`` (a fixed rule of quantiles, reproducible by construction,
+so that stability cannot rank it) takes part in the envelope only, never in the truth-free
+choice.
 """
 from __future__ import annotations
 
@@ -65,10 +68,6 @@ def _both(s: np.ndarray, m: np.ndarray) -> np.ndarray:
 
 def _sensor(s: np.ndarray, m: np.ndarray) -> np.ndarray:
     return np.asarray(s, np.float64).reshape(len(s), -1)
-
-
-def _sorted_values(s: np.ndarray, m: np.ndarray) -> np.ndarray:
-    return np.sort(np.asarray(s, np.float64).reshape(len(s), -1), axis=1)
 
 
 def _wall_invariant(s: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -364,6 +363,8 @@ class Candidate:
     applies: Callable[[Given, bool], bool]
     fit: Callable[[Part, int, int], Labeller]
     cap: int = 8_000
+    #: whether the truth-free choice by stability may pick it (see the module's docstring)
+    ranked: bool = True
 
 
 #: the candidates by name; ``applies(given, recurs)`` sees the body and whether readings recur
@@ -374,24 +375,21 @@ CANDIDATES: dict[str, Candidate] = {
     "sensor-kmeans": Candidate(lambda g, r: True, kmeans_of(_sensor)),
     "pca-kmeans": Candidate(lambda g, r: dims(g) > 8, pca_kmeans),
     "rff-kmeans": Candidate(lambda g, r: True, rff_kmeans, 4_000),
-    "quantile-sensor": Candidate(lambda g, r: True, quantile_sensor),
-    "quantile-grid": Candidate(lambda g, r: motor_dims(g) >= 1, quantile_grid),
+    "quantile-sensor": Candidate(lambda g, r: True, quantile_sensor, ranked=False),
+    "quantile-grid": Candidate(lambda g, r: motor_dims(g) >= 1, quantile_grid, ranked=False),
     "hdbscan": Candidate(lambda g, r: dims(g) <= 16, hdbscan, 3_000),
     "radius": Candidate(lambda g, r: dims(g) <= 4, radius),
     "knn-spectral": Candidate(lambda g, r: dims(g) <= 16, knn_spectral, 2_000),
     "tangent": Candidate(lambda g, r: dims(g) == 2 and motor_dims(g) == 1, tangent, 6_000),
     "wall-invariant": Candidate(lambda g, r: g.form == "continuous" and dims(g) == 2
                                 and motor_dims(g) == 1, kmeans_of(_wall_invariant)),
-    "sorted-values": Candidate(lambda g, r: r and dims(g) - motor_dims(g) >= 4,
-                               kmeans_of(_sorted_values)),
     "frequency": Candidate(lambda g, r: r, frequency, 10 ** 9),
     "recurring": Candidate(lambda g, r: r, recurring, 10 ** 9),
     "shared-values": Candidate(lambda g, r: r, shared_values, 10 ** 9),
 }
 
 #: the candidates that read the sensor alone (no motor): the ``@shortcut-sensor`` suite
-SENSOR_ONLY = ("sensor-kmeans", "quantile-sensor", "sorted-values", "frequency", "recurring",
-               "shared-values")
+SENSOR_ONLY = ("sensor-kmeans", "quantile-sensor", "frequency", "recurring", "shared-values")
 
 __all__ = ["CANDIDATES", "SENSOR_ONLY", "Candidate", "Labeller", "Part", "radius_clusters",
            "recurs", "dims", "motor_dims"]

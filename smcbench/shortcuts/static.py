@@ -4,9 +4,10 @@ The candidates (:mod:`.candidates`) each label a step from its own reading alone
 labels the steps is decided on the train split alone by *stability*, a standard truth-free
 model-selection criterion: each candidate is fitted on two disjoint halves of the train
 episodes, both fits label a common sample of train readings, and the candidate whose two
-labellings agree best (ARI) wins.  Agreement is discounted by how far the labelling falls
-short of the assumed number of groups (its effective number of groups, exp of its entropy,
-over k, at most 1): a split of nearly everything into one group agrees with itself trivially.
+labellings agree best (ARI) wins.  Agreement is discounted by how near the labelling is to a
+single group (its effective number of groups, exp of its entropy, minus one, at most 1): a
+split of nearly everything into one group agrees with itself trivially.  A candidate that is a
+fixed rule of quantiles (``ranked=False``) is reproducible by construction and is not ranked.
 Ties (to two decimals) go to the finer partition.  The record's ``summary`` names the chosen
 candidate and each candidate's score.
 
@@ -109,7 +110,7 @@ def fit_candidates(given: Given, names: tuple[str, ...] | None = None,
             ya, yb = la(check.sensor, check.motor), lb(check.sensor, check.motor)
         LOG.debug("candidate %s fitted twice in %.1f s", name, time.perf_counter() - t0)
         groups = min(len(np.unique(ya)), len(np.unique(yb)))
-        even = min(1.0, (effective_groups(ya) + effective_groups(yb)) / (2 * given.k))
+        even = min(1.0, (effective_groups(ya) + effective_groups(yb)) / 2 - 1.0)
         score = float(ari(ya, yb)) * even if groups >= 2 else -1.0
         out.append(Fitted(name, round(score, 4), groups, la))
     return out
@@ -119,7 +120,7 @@ def stability(given: Given, names: tuple[str, ...] | None = None
               ) -> tuple[str, dict[str, float], Labeller]:
     """(chosen candidate, score of each, the chosen one's labeller fitted on half A), over
     the candidates ``names`` (default all) that apply to the readings."""
-    fitted = fit_candidates(given, names)
+    fitted = [f for f in fit_candidates(given, names) if CANDIDATES[f.name].ranked]
     if not fitted:
         raise ValueError(f"no static candidate of {names} applies to these readings")
     best = max(enumerate(fitted), key=lambda f: (round(f[1].score, 2), f[1].groups, -f[0]))[1]
