@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[1]
 #: the standard specs shrunk with overrides, so that tests stay fast
 SMALL = {
     "wall": {"train_steps": 6000, "test_steps": 3000, "episode_steps": 1500, "n_queries": 800},
-    "objects": {"grid": 30, "object_size": 8, "min_gap": 2, "train_scenes": 25, "test_scenes": 6,
+    "objects": {"grid": 30, "object_size": 9, "min_gap": 2, "train_scenes": 25, "test_scenes": 6,
                 "n_queries": 400},
     "retina": {"train_scenes": 12, "test_scenes": 5, "saccades_per_scene": 30, "n_queries": 300},
     "retina-noise": {"train_scenes": 12, "test_scenes": 5, "saccades_per_scene": 30,

@@ -77,8 +77,9 @@ def test_objects_patch_is_the_same_wherever_the_object_is():
         ox, oy = positions[r.obs["episode"][i], obj]
         x, y = pos_xy[i] - (ox, oy)      # patch corner inside the object's texture
         np.testing.assert_array_equal(r.obs["sensor"][i], tex[obj, y:y + k, x:x + k].ravel())
-    # every position of a train scene is visited exactly once
-    idx = pos_xy[:, 1] * side + pos_xy[:, 0]
+    # every lattice position of a train scene is visited exactly once
+    assert (pos_xy % w.stride == 0).all()
+    idx = (pos_xy[:, 1] // w.stride) * side + pos_xy[:, 0] // w.stride
     for ep in np.unique(r.obs["episode"]):
         assert np.array_equal(np.sort(idx[r.obs["episode"] == ep]), np.arange(side * side))
 
@@ -115,6 +116,12 @@ def test_objects_queries_point_at_elements_the_probe_scene_never_showed():
     for e, (x, y) in zip(both.obs["episode"], both.obs["motor"].astype(int)):
         seen[e, y:y + k, x:x + k] = True
     assert not any(seen[e, y:y + k, x:x + k].any() for e, (x, y) in zip(ep, dest))
+    # the destination lies on the start's own object, whole
+    owners = both.episode_truth["owner"].reshape(-1, w.grid, w.grid)
+    start_obj = both.truth["patch"][step]
+    assert (start_obj > 0).all()
+    assert all((owners[e, y:y + k, x:x + k] == o).all()
+               for e, (x, y), o in zip(ep, dest, start_obj))
     vocab = q.inputs["outcomes"]
     grids = both.episode_truth["grid"].reshape(-1, w.grid, w.grid)
     for i in range(0, len(step), 7):
@@ -183,7 +190,8 @@ def test_objects_local_walk_moves_by_small_steps_inside_the_grid():
     _, r = _roll(w)
     first = r.obs["t"] == 0
     assert np.abs(r.obs["command"][~first]).max() <= 3 and (r.obs["command"][first] == 0).all()
-    assert r.obs["motor"].min() >= 0 and r.obs["motor"].max() <= w.side - 1
+    assert r.obs["motor"].min() >= 0 and r.obs["motor"].max() <= w.stride * (w.side - 1)
+    assert (r.obs["motor"] % w.stride == 0).all()
     np.testing.assert_array_equal(r.obs["command"][~first],
                                   np.diff(r.obs["motor"], axis=0)[~first[1:]])
 
