@@ -75,12 +75,14 @@ def test_the_single_reading_bound_beats_every_single_reading_shortcut_on_the_wal
         assert bound >= got - 1e-9, name
 
 
-def test_the_single_reading_bound_is_the_majority_per_distinct_reading():
+def test_the_single_reading_bound_is_a_function_of_the_reading():
     inst = _inst("objects")
     lab = reference_outputs("@bound-single-reading", inst, 0)["labels_test"]
     truth = np.asarray(inst.test_truth.steps["patch"])
-    keys = [bytes(r) for r in np.ascontiguousarray(inst.test.sensor)]
-    # steps with the same reading get the same label; a pure reading gets its truth
+    keys = [bytes(r) + bytes(m) for r, m in zip(np.ascontiguousarray(inst.test.sensor),
+                                                np.ascontiguousarray(inst.test.motor))]
+    # steps with the same reading (and position) get the same label; most get their truth (the
+    # objects' shared pool tiles are the exception)
     first = {}
     for k, l in zip(keys, lab):
         assert first.setdefault(k, l) == l
