@@ -403,7 +403,12 @@ def first_scene_coverage(dataset: Dataset) -> SceneCoverage:
     owner = np.asarray(dataset.truth("train").episodes["owner"][0], np.int64).reshape(g, g)
     win = sliding_window_view(owner, (size, size)).reshape(n_pos, n_pos, -1)
     cls = np.where((win == win[..., :1]).all(axis=-1), win[..., 0], -1)
-    cover = {int(c): float((visits[cls == c] > 0).mean()) for c in np.unique(cls) if c >= 0}
+    # only the positions the sensor can take (a lattice of ``stride`` elements) count
+    reach = np.zeros(cls.shape, bool)
+    st = int(getattr(world, "stride", 1))
+    reach[::st, ::st] = True
+    cover = {int(c): float((visits[(cls == c) & reach] > 0).mean())
+             for c in np.unique(cls[reach]) if c >= 0}
     return SceneCoverage(visits, owner, cover, int(first.sum()))
 
 

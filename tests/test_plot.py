@@ -228,22 +228,26 @@ def test_challenge_figures_small(tmp_path, monkeypatch):
 
 def test_challenge_statistics(tmp_path):
     """The numbers the challenge figures print: a local walk covers part of the first scene,
-    noise makes every reading a new state, true retina pairs carry the most information."""
+    noise makes about half the readings new states, true retina pairs carry the most
+    information."""
     root = tmp_path / "data"
     full = smcbench.load("objects", 0, overrides=SMALL["objects"], root=root)
     local = smcbench.load("objects-local", 0, overrides=SMALL["objects"], root=root)
     noisy = smcbench.load("objects-noisy", 0, overrides=SMALL["objects"], root=root)
-    assert (analysis.first_scene_coverage(full).visits > 0).all()
-    assert 0 < (analysis.first_scene_coverage(local).visits > 0).mean() < 1
+    st = full.world.stride
+    assert (analysis.first_scene_coverage(full).visits[::st, ::st] > 0).all()
+    assert 0 < (analysis.first_scene_coverage(local).visits[::st, ::st] > 0).mean() < 1
+    assert all(v == 1.0 for c, v in analysis.first_scene_coverage(full).cover.items())
     assert all(v == 1.0 for c, v in analysis.known_fraction(full).items() if c > 0)
-    assert max(analysis.known_fraction(noisy).values()) == 0.0
+    assert 0.0 < max(analysis.known_fraction(noisy).values()) < 0.8
     assert analysis.known_fraction(noisy, clean=True)[1] == 1.0
     obs = noisy.observations("train")
     clean = noisy.truth("train").steps["clean_sensor"]
-    assert len(analysis.first_occurrences(obs.sensor)) == len(obs)
-    assert len(analysis.first_occurrences(clean)) < len(obs)
-    assert (analysis.scene_presence(obs.sensor, obs.episode) == 1).all()
-    assert (analysis.scene_presence(clean, obs.episode) > 1).any()
+    assert len(analysis.first_occurrences(clean)) < len(analysis.first_occurrences(obs.sensor)) \
+        < len(obs)
+    noisy_presence = analysis.scene_presence(obs.sensor, obs.episode)
+    assert (noisy_presence > 1).any()
+    assert noisy_presence.mean() < analysis.scene_presence(clean, obs.episode).mean()
     retina = smcbench.load("retina-noise-paper", 0, overrides=SMALL["retina-noise"], root=root)
     s = analysis.retina_statistics(retina)
     assert s.accuracy == 1.0

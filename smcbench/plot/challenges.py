@@ -3,7 +3,7 @@
 * :func:`wall_lowdata_challenge` — too few training steps: walls never visited, a sparse graph.
 * :func:`wall_unknown_k_challenge` — the eigengap does not find the number of walls.
 * :func:`objects_local_challenge` — a local walk covers little of the first scene.
-* :func:`objects_noisy_challenge` — with sensor noise every reading is a new state.
+* :func:`objects_noisy_challenge` — with sensor noise about half the readings are new states.
 * :func:`retina_naive_challenge` — a pixel permutation hides the visual field from the codes.
 * :func:`plot_challenges` draws them all (``challenge-*.png``, :data:`CHALLENGE_FIGURES`).
 
@@ -200,9 +200,10 @@ def objects_local_challenge(objects: Dataset, local: Dataset, path: str | Path) 
                         bbox={"facecolor": "white", "alpha": 0.8, "lw": 0, "pad": 1.5})
             ax.set_xlim(-1.5, g + 0.5)
             ax.set_ylim(g + 0.5, -1.5)
-            frac = float((visits > 0).mean())
+            st = int(getattr(ds.world, "stride", 1))
+            frac = float((visits[::st, ::st] > 0).mean())
             ax.set_title(f"{ds.name}, train scene 0: {n_steps:,} steps visit\n{frac:.0%} of the "
-                         f"{visits.size:,} sensor positions (white: never)")
+                         f"{visits[::st, ::st].size:,} sensor positions (white: never)")
             ax.set_xlabel("x (element; patch centre)")
             ax.set_ylabel("y (element; patch centre)")
             if i == 1:
@@ -217,7 +218,7 @@ def objects_local_challenge(objects: Dataset, local: Dataset, path: str | Path) 
                          "fall back to the background's subgraph")
         obj_local = [known[1][c] for c in classes if c > 0]
         fig.suptitle(f"objects-local: a local walk (<= {local.world.max_step} elements per "
-                     f"command) covers {(panels[1][1] > 0).mean():.0%} of the first scene, whose "
+                     f"command) covers {(panels[1][1][::st, ::st] > 0).mean():.0%} of the first scene, whose "
                      "patches are the differential method's only states,\nso only "
                      f"{min(obj_local):.0%}-{max(obj_local):.0%} of each object's test patches "
                      "are known states; the rest are labelled background")
