@@ -18,7 +18,7 @@ STICKY = f"{SUBMISSIONS / 'sticky_hmm' / 'sticky_hmm.py'}:StickyHMM"
 # 5 walls that persist for ~500 steps: the temporal structure the sequence models use
 WALL = {"n_walls": 5, "p_env": 0.002, "train_steps": 24000, "test_steps": 8000,
         "episode_steps": 4000, "n_queries": 2000}
-OBJECTS = {"grid": 36, "object_size": 10, "min_gap": 2, "train_scenes": 25, "test_scenes": 6,
+OBJECTS = {"grid": 36, "object_size": 9, "min_gap": 2, "train_scenes": 25, "test_scenes": 6,
            "p_background": 0.3, "n_queries": 1000}
 LIMITS = {"time_limit_s": 600, "memory_limit_mb": 4096}
 
