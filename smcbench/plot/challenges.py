@@ -281,12 +281,14 @@ def objects_noisy_challenge(noisy: Dataset, path: str | Path) -> Path:
         _recognised_bars(ax, classes, [(kind, known[kind], colours[kind])
                                        for kind in ("clean readings, same run", "noisy sensor")],
                          "fraction of test steps whose reading is a state",
-                         "test steps recognised (reading seen in scene 0):\n"
-                         "with noise none, so every step gets one label (ARI 0)")
+                         "test steps recognised (reading seen in scene 0); the rest\n"
+                         "fall back to the least recurrent subgraph")
         sd = getattr(noisy.world, "noise_sd", None)
-        fig.suptitle(f"objects-noisy: with sensor noise (sd {sd}) exact patch identity sees every "
-                     "reading as a new state, so no first-scene transition ever recurs and the "
-                     "graph carries no structure")
+        exact = float(np.mean(np.all(np.asarray(obs.sensor)
+                                     == np.asarray(truth["clean_sensor"]), axis=1)))
+        fig.suptitle(f"objects-noisy: with sensor noise (sd {sd}) {exact:.0%} of the readings are "
+                     "exactly the clean patch; only those recur, so exact patch identity keeps "
+                     "part of the graph's structure")
         fig.tight_layout(rect=(0, 0, 1, 0.93))
         return save(fig, path)
 
