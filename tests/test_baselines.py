@@ -16,8 +16,9 @@ BASELINES = {name: f"{ROOT / 'baselines' / f}" for name, f in
               ("Modularity", "modularity.py:Modularity")]}
 WALL = {"n_walls": 5, "p_env": 0.002, "train_steps": 24000, "test_steps": 8000,
         "episode_steps": 4000, "n_queries": 2000}
-# p_background 0.3: over 25 scenes the first background must fade, as it does over 300 at 0.05
-OBJECTS = {"grid": 36, "object_size": 9, "min_gap": 2, "train_scenes": 100, "test_scenes": 6,
+# p_background 0.3: the first background must fade, as it does over 300 scenes at 0.05; 200 scenes:
+# with 100, MCL splits the three lattice objects into 3 groups (ARI 0.64), with 200 it finds 4 (0.99)
+OBJECTS = {"grid": 36, "object_size": 9, "min_gap": 2, "train_scenes": 200, "test_scenes": 6,
            "p_background": 0.3,
            "n_queries": 1000}
 RETINA = {"train_scenes": 60, "test_scenes": 40, "n_queries": 500}  # MI needs ~4,000 test transitions
