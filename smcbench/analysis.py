@@ -11,13 +11,14 @@ without matplotlib.  Nothing here shapes a score: it is presentation, like the f
 * wall challenges: :func:`wall_states`, :func:`wall_state_blocks`, :func:`truth_coverage`,
   :func:`laplacian_spectrum`, :func:`unknown_k_cuts`;
 * objects challenges: :func:`first_scene_coverage`, :func:`known_fraction`,
-  :func:`first_occurrences`, :func:`scene_presence`, :func:`recurrence_curve`.
+  :func:`first_occurrences`, :func:`scene_presence`, :func:`recurrence_curve`;
+* what solves what (from records): :func:`what_solves_what`, :func:`what_solves_markdown`.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, Iterable, NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -29,7 +30,8 @@ from . import graph, partition
 from .states import KMeansStates, PatchStates, encode_fields, field_codebook, field_contents, sensorimotor_features
 from .methods import resolve_class
 from .metrics import ari, map_accuracy
-from .records import iter_records
+from .records import Record, iter_records
+from .statistics import Interval, sign_flip_pvalue, t_interval
 
 if TYPE_CHECKING:
     from . import Dataset, Observations
@@ -446,6 +448,202 @@ def recurrence_curve(presence: np.ndarray, n_scenes: int) -> tuple[np.ndarray, n
     return at_least, (presence[None, :] >= at_least[:, None]).mean(axis=1)
 
 
+# -- what solves what ---------------------------------------------------------------------------
+#: the paper's baselines: the best of them (by mean) on a column is where the gap starts
+PAPER_BASELINES = ("spectral", "markov", "modularity")
+#: reference rows that bound a column, in order of preference: the first one present is the
+#: ceiling (the single-reading bound where the world has one, else the truth itself)
+CEILINGS = ("@bound-single-reading", "@truth")
+#: the margin over the best paper baseline the issue asks a challenge's winner for
+WIN_MARGIN = 0.1
+#: a ceiling less than this above the best baseline leaves no gap to close
+MIN_GAP = 1e-9
+
+
+@dataclass(frozen=True)
+class GapRow:
+    """One method on one challenge column: its score, the gap it closes and its margin.
+
+    ``gap[s] = (score[s] - baseline[s]) / (ceiling[s] - baseline[s])`` on each seed ``s`` the
+    three share (0: the best paper baseline, 1: the ceiling); ``margin[s] = score[s] -
+    baseline[s]``; ``p_win`` is the one-sided paired sign-flip p-value that the margin exceeds
+    :data:`WIN_MARGIN`.
+    """
+
+    method: str
+    score: Interval | None
+    gap: Interval | None
+    margin: Interval | None
+    p_win: float
+    per_seed: dict[int, float]
+
+
+@dataclass(frozen=True)
+class ChallengeGap:
+    """One challenge column (dataset and headline track): its best paper baseline, its
+    ceiling and the rows of every other method, best gap first."""
+
+    dataset: str
+    track: str
+    metric: str                     # the headline metric's title
+    baseline: str | None
+    baseline_score: Interval | None
+    ceiling: str | None
+    ceiling_score: Interval | None
+    rows: list[GapRow]
+
+
+def _column_scores(records: list[Record], name: str, track: str,
+                   metric: str) -> dict[tuple[str, str], dict[int, float]]:
+    """(kind, label) -> seed -> score of the public-seed ok records of one column; kind is
+    "ref" (a reference row), "base" (a paper baseline run as published: its entry-point name,
+    no hyper-parameters) or "method" (label with hyper-parameters), so that no submission
+    can pass for a baseline or a ceiling by its label."""
+    out: dict[tuple[str, str], dict[int, float]] = {}
+    for r in records:
+        if (r.dataset.name, r.track) != (name, track) or not r.ok or r.dataset.private:
+            continue
+        value = r.metric(metric)
+        if not isinstance(value, (int, float)):
+            continue
+        m = r.method
+        params = ", ".join(f"{k}={v}" for k, v in sorted(m.params.items()))
+        if m.reference:
+            key = ("ref", m.label + (f" ({params})" if params else ""))
+        elif m.name in PAPER_BASELINES and not params:
+            key = ("base", m.name)
+        else:
+            key = ("method", m.label + (f" ({params})" if params else ""))
+        out.setdefault(key, {})[r.seed] = float(value)
+    return out
+
+
+def challenge_gap(records: Iterable[Any], name: str, track: str) -> ChallengeGap:
+    """The gap closed on one column (:class:`ChallengeGap`) from result records (dicts or
+    :class:`~smcbench.records.Record`).
+
+    Seeds are paired: a method's seed counts only where the best baseline and the ceiling
+    have that seed too.  Private-seed records are left out: each of their runs is a fresh
+    instance, so no seed of theirs pairs with another method's.
+    """
+    from .spec import resolve
+    from .worlds import WORLDS
+    recs = [r if isinstance(r, Record) else Record.from_dict(r) for r in records]
+    world = WORLDS[resolve(name).world]
+    metric = world.headline
+    scores = _column_scores(recs, name, track, metric)
+
+    def mean(key: tuple[str, str]) -> float:
+        return float(np.mean(list(scores[key].values())))
+
+    base = [("base", b) for b in PAPER_BASELINES if ("base", b) in scores]
+    best = max(base, key=lambda b: (mean(b), -base.index(b))) if base else None
+    top = next((("ref", c) for c in CEILINGS if ("ref", c) in scores), None)
+    rows = []
+    for key in (k for k in scores if k[0] == "method"):
+        seeds = sorted(set(scores[key]) & set(scores.get(best, {})) & set(scores.get(top, {})))
+        v = np.array([scores[key][s] for s in seeds], dtype=float)
+        b = np.array([scores[best][s] for s in seeds], dtype=float)
+        c = np.array([scores[top][s] for s in seeds], dtype=float)
+        ok = (c - b) > MIN_GAP
+        gap = {int(s): float(g) for s, g in
+               zip(np.asarray(seeds)[ok], (v - b)[ok] / (c - b)[ok])}
+        margin = v - b
+        rows.append(GapRow(key[1], t_interval(list(scores[key].values())),
+                           t_interval(list(gap.values())), t_interval(list(margin)),
+                           sign_flip_pvalue(margin - WIN_MARGIN) if seeds else 1.0, gap))
+    rows.sort(key=lambda r: (-(r.gap.mean if r.gap else -np.inf), r.method))
+    return ChallengeGap(name, track, world.headline_title, best[1] if best else None,
+                        t_interval(list(scores[best].values())) if best else None,
+                        top[1] if top else None,
+                        t_interval(list(scores[top].values())) if top else None, rows)
+
+
+def challenge_columns() -> list[tuple[str, str]]:
+    """The headline's challenge columns: (dataset, track), in the headline's order."""
+    from .leaderboard import HEADLINE, HEADLINE_TRACK
+    from .spec import resolve
+    return [(n, HEADLINE_TRACK.get(n, "known-k")) for n in HEADLINE
+            if resolve(n).role == "challenge"]
+
+
+def what_solves_what(records: Iterable[Any]) -> list[ChallengeGap]:
+    """:func:`challenge_gap` of every challenge column that has records."""
+    recs = [r if isinstance(r, Record) else Record.from_dict(r) for r in records]
+    present = {(r.dataset.name, r.track) for r in recs}
+    return [challenge_gap(recs, n, t) for n, t in challenge_columns() if (n, t) in present]
+
+
+WHAT_SOLVES_TITLE = "## What solves what"
+WHAT_SOLVES_TEXT = (
+    "For each challenge column of the headline, how much of the gap between the best paper "
+    "baseline (the best of spectral, markov and modularity by mean) and the ceiling "
+    "(`@bound-single-reading`, else `@truth`) each method closes: gap closed = (method − "
+    "baseline) / (ceiling − baseline) on each seed, then the mean ± the half-width of its "
+    "95 % t interval over seeds (0: no better than the baseline, 1: at the ceiling, "
+    "negative: worse than the baseline). Margin: method − baseline, paired by seed. "
+    f"p (margin > {WIN_MARGIN:g}): the one-sided exact paired sign-flip p-value that the "
+    f"method beats the baseline by more than {WIN_MARGIN:g}. Computed from the records by "
+    "`smcbench leaderboard`; do not edit by hand.")
+
+
+def _cell(iv: Interval | None, digits: int = 3, signed: bool = False) -> str:
+    if iv is None:
+        return "–"
+    fmt = f"{{:{'+' if signed else ''}.{digits}f}}"
+    text = fmt.format(iv.mean)
+    return text if iv.half_width is None else f"{text} ± {iv.half_width:.{digits}f}"
+
+
+def what_solves_markdown(gaps: list[ChallengeGap]) -> list[str]:
+    """The "What solves what" section as markdown lines: one table per challenge column
+    (labels escaped, so a record cannot add markdown)."""
+    from .leaderboard import md_cell
+    if not gaps:
+        return []
+    out = [WHAT_SOLVES_TITLE, "", WHAT_SOLVES_TEXT, ""]
+    for g in gaps:
+        out += [f"### {md_cell(g.dataset)} — {md_cell(g.track)} ({md_cell(g.metric)})", "",
+                f"Best paper baseline: {md_cell(g.baseline or '–')} {_cell(g.baseline_score)}; "
+                f"ceiling: {md_cell(g.ceiling or '–')} {_cell(g.ceiling_score)}.", ""]
+        if not g.rows:
+            out += ["No method beyond the paper's has records here.", ""]
+            continue
+        out += ["| method | score | gap closed | margin | p (margin > "
+                f"{WIN_MARGIN:g}) | seeds |", "|---|---|---|---|---|---|"]
+        for r in g.rows:
+            out.append(f"| {md_cell(r.method)} | {_cell(r.score)} | {_cell(r.gap, 2)} | "
+                       f"{_cell(r.margin, 3, True)} | {r.p_win:.3f} | {len(r.per_seed)} |")
+        out.append("")
+    return out[:-1]
+
+
+WHAT_SOLVES_START, WHAT_SOLVES_END = "<!-- whatsolves:start -->", "<!-- whatsolves:end -->"
+
+
+def write_what_solves(results: str | Path, out: str | Path | None = None,
+                      readme: str | Path | None = None, keys: Any = None) -> str:
+    """Render "What solves what" from the records under ``results`` (checked as the
+    leaderboard checks them); write it to ``out`` and/or between the README's
+    :data:`WHAT_SOLVES_START` and :data:`WHAT_SOLVES_END` markers (atomically).  Returns the
+    markdown."""
+    from .files import atomic_write
+    from .leaderboard import LeaderboardError, load_records
+    records = [rec for _, rec in load_records(Path(results), keys=keys)]
+    text = "\n".join(what_solves_markdown(what_solves_what(records))) + "\n"
+    if readme is not None:
+        page = Path(readme).read_text()
+        if WHAT_SOLVES_START not in page or WHAT_SOLVES_END not in page:
+            raise LeaderboardError(f"{readme}: no {WHAT_SOLVES_START} ... {WHAT_SOLVES_END} "
+                                   "block to fill")
+        head, rest = page.split(WHAT_SOLVES_START, 1)
+        tail = rest.split(WHAT_SOLVES_END, 1)[1]
+        atomic_write(Path(readme), f"{head}{WHAT_SOLVES_START}\n{text}{WHAT_SOLVES_END}{tail}")
+    if out is not None:
+        atomic_write(Path(out), text)
+    return text
+
+
 __all__ = ["SWEEP_PREFIX", "subgraph_order", "pool_matrix", "rank_labels", "order_by_reading",
            "match_labels", "subsample", "truth_order", "RetinaConditionals",
            "retina_conditionals", "abs_correlation", "RetinaStatistics", "retina_statistics",
@@ -453,4 +651,7 @@ __all__ = ["SWEEP_PREFIX", "subgraph_order", "pool_matrix", "rank_labels", "orde
            "StateBlocks", "wall_state_blocks", "TruthCoverage", "truth_coverage",
            "laplacian_spectrum", "UnknownKCuts", "unknown_k_cuts", "SceneCoverage",
            "first_scene_coverage", "known_fraction", "first_occurrences", "scene_presence",
-           "recurrence_curve"]
+           "recurrence_curve", "PAPER_BASELINES", "CEILINGS", "WIN_MARGIN", "GapRow",
+           "ChallengeGap", "challenge_gap", "challenge_columns", "what_solves_what",
+           "WHAT_SOLVES_TITLE", "what_solves_markdown", "WHAT_SOLVES_START",
+           "WHAT_SOLVES_END", "write_what_solves"]

@@ -188,7 +188,13 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
                       csv=Path(args.csv) if args.csv else None,
                       json_out=Path(args.json) if args.json else None,
                       warn=lambda line: print(f"smcbench: {line}", file=sys.stderr))
-    for path in (args.out, args.csv, args.json):
+    if args.what_solves or args.readme:
+        from .analysis import WHAT_SOLVES_START, write_what_solves
+        readme = args.readme if args.readme and WHAT_SOLVES_START in Path(
+            args.readme).read_text() else None
+        if args.what_solves or readme:
+            write_what_solves(Path(args.results), out=args.what_solves, readme=readme)
+    for path in (args.out, args.csv, args.json, args.what_solves):
         if path:
             print(path)
     return 0
@@ -231,7 +237,13 @@ def cmd_plot(args: argparse.Namespace) -> int:
     except ImportError:
         raise CLIError(PLOT_EXTRA_MISSING) from None
     from .plot import plot_all, plot_challenges
-    if args.challenges:
+    if args.what_solves:
+        from .analysis import what_solves_what
+        from .leaderboard import load_records
+        from .plot import what_solves
+        records = [rec for _, rec in load_records(Path(args.results))]
+        paths = [what_solves(what_solves_what(records), Path(args.out) / "what-solves.png")]
+    elif args.challenges:
         paths = plot_challenges(Path(args.out), seed=args.seed)
     else:
         paths = plot_all(Path(args.out), results_dir=Path(args.results) if args.results else None,
@@ -327,6 +339,11 @@ def _add_evaluation_commands(sub: Any) -> None:
                    help="also write the per-run table (one row per record: seed, status, every "
                         "metric, timing, hashes) as CSV")
     s.add_argument("--json", metavar="FILE", help="also write the per-run table as JSON")
+    s.add_argument("--what-solves", metavar="FILE",
+                   help="also write the 'What solves what' section (the gap between the best "
+                        "paper baseline and the ceiling each method closes on each challenge) "
+                        "as markdown; --readme fills it between <!-- whatsolves:start --> and "
+                        "<!-- whatsolves:end --> where the README has them")
     s.set_defaults(func=cmd_leaderboard)
 
     s = sub.add_parser("reproduce", help="generate all standard datasets, run the baselines and "
@@ -356,6 +373,10 @@ def _add_evaluation_commands(sub: Any) -> None:
     s.add_argument("--challenges", action="store_true",
                    help="write the challenge datasets' figures (challenge-*.png: why the "
                         "baselines fail) instead")
+    s.add_argument("--what-solves", action="store_true",
+                   help="write what-solves.png from the --results records instead (the share "
+                        "of the gap between the best paper baseline and the ceiling each "
+                        "method closes on each challenge)")
     s.set_defaults(func=cmd_plot)
 
     s = sub.add_parser("evaluate", help="score a method on datasets (ARI, log-likelihood)",

@@ -11,6 +11,8 @@ inputs (:mod:`.figures`).  The numbers the figures show are computed by :mod:`sm
   :func:`wall_lowdata_challenge`, :func:`wall_unknown_k_challenge`,
   :func:`objects_local_challenge`, :func:`objects_noisy_challenge`,
   :func:`retina_naive_challenge`; :func:`plot_challenges` draws them all (``challenge-*.png``).
+* :mod:`.solves` — :func:`what_solves`: the share of each challenge's gap between the best
+  paper baseline and the ceiling that each method closes (``what-solves.png``).
 
 matplotlib is imported only when a figure is drawn: importing this package does not need it.
 """
@@ -19,6 +21,7 @@ from .challenges import (CHALLENGE_FIGURES, objects_local_challenge, objects_noi
                          plot_challenges, retina_naive_challenge, wall_lowdata_challenge,
                          wall_unknown_k_challenge)
 from .figures import DPI, MISSING
+from .solves import what_solves
 from .paper import (difficulty_sweep, objects_scene, plot_all, retina_slices, transition_matrix,
                     wall_manifold)
 
@@ -26,4 +29,4 @@ __all__ = ["transition_matrix", "wall_manifold", "objects_scene", "retina_slices
            "difficulty_sweep", "sweep_table", "plot_all", "wall_lowdata_challenge",
            "wall_unknown_k_challenge", "objects_local_challenge", "objects_noisy_challenge",
            "retina_naive_challenge", "plot_challenges", "CHALLENGE_FIGURES", "DPI", "MISSING",
-           "SWEEP_PREFIX"]
+           "SWEEP_PREFIX", "what_solves"]
