@@ -116,3 +116,56 @@ def test_the_import_check_catches_a_private_import(tmp_path):
     found = smcbench_imports(bad)
     assert ("smcbench.evaluation.scoring", "score") in found and ("smcbench.graph", "_x") in found
     assert any(m not in PUBLIC for m, _ in found)
+
+
+def noisy_scenes(noise_sd: float, n_patches: int = 300, n_scenes: int = 6, seed: int = 0):
+    """Patch readings of ``n_scenes`` scenes: the first shows ``n_patches`` patches; each later
+    one shows half of them again (each reading moved by N(0, noise_sd)) and as many new ones."""
+    rng = np.random.default_rng(seed)
+    patches = rng.random((n_patches, 9)).astype(np.float32)
+    sensor, episode, truth = [patches], [np.zeros(n_patches, np.int64)], [np.arange(n_patches)]
+    for e in range(1, n_scenes):
+        again = rng.choice(n_patches, n_patches // 2, replace=False)
+        seen = patches[again] + rng.normal(0, noise_sd, (len(again), 9)).astype(np.float32)
+        new = rng.random((n_patches - len(again), 9)).astype(np.float32)
+        sensor += [seen, new]
+        episode += [np.full(n_patches, e)]
+        truth += [again, np.full(len(new), -1)]
+    return np.concatenate(sensor), np.concatenate(episode), np.concatenate(truth)
+
+
+def test_tolerant_patch_states_find_the_noise_radius_and_the_patches_under_it():
+    import importlib.util
+    where = importlib.util.spec_from_file_location("pipeline_copy", SUBMISSIONS / "sr" / "_pipeline.py")
+    module = importlib.util.module_from_spec(where)
+    where.loader.exec_module(module)
+    cls = module.TolerantPatchStates
+    sensor, episode, truth = noisy_scenes(0.01)
+    model = cls(seed=0).fit(sensor, episode)
+    # same patch: ~0.01 * sqrt(2 * 9) = 0.04 apart; different patches ~1.2 apart
+    assert 0.06 < model.radius_ < 0.6, model.radius_
+    assert model.n_states == 300
+    states = model.transform(sensor)
+    first = model.transform(sensor[episode == 0])
+    seen = truth >= 0
+    assert np.array_equal(states[seen], first[truth[seen]])    # each re-read: its patch's state
+    assert np.all(states[~seen] == -1)                         # a new patch: no state
+    # noise-free readings recur exactly: radius 0, the caller keeps the exact patch states
+    assert cls(seed=0).fit(*noisy_scenes(0.0)[:2]).radius_ == 0.0
+
+
+def test_graph_submission_survives_sensor_noise_on_objects():
+    """objects-noisy, shrunk: the exact patch states of the paper's pipeline find nothing
+    (balanced recovery 0, as the baselines); the tolerant ones recover the objects."""
+    needs("Infomap")
+    small = {"grid": 36, "object_size": 10, "min_gap": 2, "train_scenes": 25, "test_scenes": 6,
+             "p_background": 0.3, "n_queries": 1000}
+    rec = evaluate(f"{METHODS['SuccessorRepresentation']}:SuccessorRepresentation",
+                   "objects-noisy", seeds=[0], tracks=["known-k"], overrides=small,
+                   limits=LIMITS, command="test")[0]
+    base = evaluate("spectral", "objects-noisy", seeds=[0], tracks=["known-k"], overrides=small,
+                    limits=LIMITS, command="test")[0]
+    assert rec["status"] == "ok" and base["status"] == "ok", (rec["error"], base["error"])
+    assert rec["summary"]["patch_radius"] > 0
+    assert rec["metrics"]["balanced_recovery"] > base["metrics"]["balanced_recovery"] + 0.3, \
+        (rec["metrics"], base["metrics"])

@@ -10,7 +10,9 @@ description states it, exactly as the paper's baselines do:
   (K = 430, as in the paper) and the row-normalised counts of consecutive steps, ``T``;
 * discrete moves, patch readings (the objects) — exact patch states of the first scene and the
   recurrence frequency, over scenes, of its differential transitions; states never seen in the
-  first scene go to the least recurrent group (the first scene's background);
+  first scene go to the least recurrent group (the first scene's background).  Where no
+  reading of a later scene equals a first-scene patch exactly (sensor noise), a patch state is
+  instead a first-scene patch up to the noise (:class:`TolerantPatchStates`);
 * receptive fields with a saccade set (the retina) — no state graph: the toolkit's visual-field
   map from a K = 10 codebook shared by the fields, and one contingency;
 * pixels and command ids only (the retina with a hidden body) — no state graph either: per
@@ -84,6 +86,8 @@ class GraphPipeline:
             self._fit_pixels(obs)
         self.summary_ = {"n_states": int(len(self.partition_)),
                          "n_subgraphs": int(self.partition_.max()) + 1, **self.info_}
+        if getattr(self, "patch_radius_", 0.0) > 0:
+            self.summary_["patch_radius"] = self.patch_radius_
         return self
 
     def predict(self, obs: smcbench.Observations) -> np.ndarray:
@@ -115,7 +119,10 @@ class GraphPipeline:
 
     def _fit_patches(self, obs: smcbench.Observations) -> None:
         first = obs.episode == obs.episode[0]
-        model = PatchStates(salient=self.salient).fit(obs.sensor[first])
+        model = TolerantPatchStates(self.seed).fit(obs.sensor, np.asarray(obs.episode))
+        if model.radius_ == 0.0:                # exact readings: the paper's states, unchanged
+            model = PatchStates(salient=self.salient).fit(obs.sensor[first])
+        self.patch_radius_ = float(model.radius_) if hasattr(model, "radius_") else 0.0
         states = model.transform(obs.sensor)
         recur, presence = graph.recurrence_counts(states, obs.motor, obs.episode, model.n_states)
         n_scenes = np.unique(obs.episode).size
@@ -143,6 +150,69 @@ class GraphPipeline:
                                            int(obs.description["n_commands"]))
         self.partition_ = np.zeros(1, np.int64)
         self.fallback_ = 0
+
+
+class TolerantPatchStates:
+    """Patch states that survive sensor noise: a state is a first-scene patch up to the noise.
+
+    An object seen again in a later scene shows the patches it showed in the first, each
+    reading moved by the noise; a patch that is new is far from every first-scene patch.  So
+    the distances from later-scene readings (a seeded sample of ``sample``) to their nearest
+    first-scene patch fall in two modes, and ``fit`` puts ``radius_`` at the threshold that
+    best separates them in log distance (Otsu's between-class variance).  Where some later
+    readings equal a first-scene patch exactly, readings recur without noise and ``radius_``
+    is 0 (exact identity is then the right state: the caller uses the exact patch states).
+    First-scene patches within ``radius_`` of each other are one state (connected
+    components); ``transform`` gives a reading the state of its nearest first-scene patch
+    within ``radius_``, else -1.  Nothing here reads a label.
+    """
+
+    def __init__(self, seed: int = 0, sample: int = 50_000):
+        self.seed = seed
+        self.sample = sample
+
+    def fit(self, sensor: np.ndarray, episode: np.ndarray) -> "TolerantPatchStates":
+        from scipy.sparse.csgraph import connected_components
+        from scipy.spatial import cKDTree
+        first = episode == episode[0]
+        patches = np.unique(np.asarray(sensor[first], np.float64).reshape(int(first.sum()), -1),
+                            axis=0)
+        later = np.flatnonzero(~first)
+        rng = np.random.default_rng(self.seed)
+        if len(later) > self.sample:
+            later = np.sort(rng.choice(later, self.sample, replace=False))
+        self.tree_ = cKDTree(patches)
+        d = self.tree_.query(np.asarray(sensor[later], np.float64).reshape(len(later), -1))[0]
+        self.radius_ = 0.0 if (len(d) == 0 or np.any(d == 0)) else otsu_threshold(d)
+        pairs = self.tree_.query_pairs(self.radius_, output_type="ndarray") \
+            if self.radius_ > 0 else np.zeros((0, 2), np.int64)
+        link = sp.csr_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                             shape=(len(patches), len(patches)))
+        self.n_states, comp = connected_components(link, directed=False)
+        self.patch_state_ = comp.astype(np.int64)
+        return self
+
+    def transform(self, sensor: np.ndarray) -> np.ndarray:
+        """State of each reading: its nearest first-scene patch within ``radius_``, else -1."""
+        x = np.asarray(sensor, np.float64).reshape(len(sensor), -1)
+        dist, idx = self.tree_.query(x, distance_upper_bound=self.radius_)
+        near = np.isfinite(dist)
+        return np.where(near, self.patch_state_[np.minimum(idx, len(self.patch_state_) - 1)],
+                        -1).astype(np.int64)
+
+
+def otsu_threshold(d: np.ndarray) -> float:
+    """The distance that splits positive distances ``d`` into two classes of log distance with
+    the largest between-class variance (Otsu), halfway (geometrically) between the classes."""
+    z = np.sort(np.log(np.asarray(d, np.float64)))
+    n = len(z)
+    if n < 2 or z[0] == z[-1]:
+        return float(np.exp(z[-1])) if n else 0.0
+    c = np.cumsum(z)
+    k = np.arange(1, n)                          # the lower class: the k smallest
+    m0, m1 = c[:-1] / k, (c[-1] - c[:-1]) / (n - k)
+    best = int(np.argmax(k * (n - k) * (m0 - m1) ** 2))
+    return float(np.exp((z[best] + z[best + 1]) / 2))
 
 
 def standardized(x: np.ndarray) -> np.ndarray:

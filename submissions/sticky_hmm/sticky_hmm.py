@@ -10,7 +10,9 @@ persists over time (a sticky transition matrix), so each step is labelled from i
    transition matrix between states ``lag`` steps apart.  The lag is read off the train motor
    alone: the first lag at which the motor's autocorrelation within episodes falls below
    ``lag_correlation``, so the pairs link readings of one contingency taken at unrelated
-   motor positions.
+   motor positions.  Unknown k: the number of modules the map equation (two-level Infomap,
+   Markov time 1) finds in that lag graph (``k_rule="infomap"``), or the eigengap of its
+   spectrum (``k_rule="eigengap"``).
 3. A k-state categorical HMM (hmmlearn): emissions start at each group's state frequencies
    (plus ``emission_floor`` of every state), transitions at stay-probability ``stay``; EM on
    the train episodes refines start, transitions and emissions; labels are the Viterbi path of
@@ -51,6 +53,22 @@ def decorrelation_lag(motor: np.ndarray, episode: np.ndarray, threshold: float,
     return max_lag
 
 
+def map_equation_k(W: sp.csr_matrix, seed: int, num_trials: int = 5,
+                   neighbours: int = 100) -> int:
+    """Number of modules of two-level directed Infomap (Markov time 1) on the weighted graph
+    ``W``, each row cut to its ``neighbours`` strongest links as the Infomap submission does
+    (the map equation's own choice of the number of groups)."""
+    import infomap
+    C = sp.coo_matrix(graph.knn_sparsify(W, neighbours))
+    keep = C.row != C.col
+    im = infomap.Infomap(seed=seed + 1, num_trials=num_trials, two_level=True, directed=True,
+                         silent=True)
+    im.add_nodes(range(W.shape[0]))
+    im.add_links(zip(C.row[keep].tolist(), C.col[keep].tolist(), C.data[keep].tolist()))
+    im.run()
+    return int(im.num_top_modules)
+
+
 def episode_lengths(episode: np.ndarray) -> np.ndarray:
     """Lengths of the contiguous runs of equal episode ids, in order (hmmlearn's ``lengths``)."""
     starts = np.flatnonzero(np.r_[True, episode[1:] != episode[:-1]])
@@ -62,15 +80,15 @@ class StickyHMM:
 
     Hyper-parameters: ``samples_per_state``, ``min_states``, ``max_states`` (the number of
     states), ``lag_correlation`` and ``max_lag`` (the initial partition's lag), ``stay`` (initial
-    stay-probability), ``emission_floor``, ``n_iter`` and ``tol`` of EM, ``k_max`` of the
-    unknown-k eigengap.  Every one is fixed or derived from the train split alone.
+    stay-probability), ``emission_floor``, ``n_iter`` and ``tol`` of EM, ``k_rule`` and
+    ``k_max`` of the unknown-k track.  Every one is fixed or derived from the train split alone.
     """
 
     def __init__(self, *, seed: int = 0, n_contingencies: int | None = None,
                  samples_per_state: int = 200, min_states: int = 50, max_states: int = 1000,
                  lag_correlation: float = 0.5, max_lag: int = 200, stay: float = 0.99,
                  emission_floor: float = 1e-3, n_iter: int = 15, tol: float = 1e-2,
-                 k_max: int = 60):
+                 k_max: int = 60, k_rule: str = "infomap"):
         self.seed = seed
         self.n_contingencies = n_contingencies
         self.samples_per_state = samples_per_state
@@ -83,6 +101,7 @@ class StickyHMM:
         self.n_iter = n_iter
         self.tol = tol
         self.k_max = k_max
+        self.k_rule = k_rule
 
     def fit(self, obs: smcbench.Observations) -> "StickyHMM":
         """States, lag-L spectral partition, then EM of the sticky HMM on the train episodes."""
@@ -97,7 +116,9 @@ class StickyHMM:
         self.lag_ = decorrelation_lag(obs.motor, episode, self.lag_correlation, self.max_lag)
         W = graph.symmetrize(graph.row_normalize(lag_counts(s, episode, n, self.lag_)))
         k = self.n_contingencies
-        if k is None:
+        if k is None and self.k_rule == "infomap":
+            k = int(np.clip(map_equation_k(W, self.seed), 2, min(self.k_max, n - 2)))
+        elif k is None:
             k = partition.eigengap_k(W, min(self.k_max, n - 2), self.seed)
         self.k_ = k = int(k)
         part = partition.spectral_partition(W, k, self.seed)
@@ -135,6 +156,9 @@ class StickyHMM:
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < low:
                 raise ValueError(f"StickyHMM: {name} must be an integer >= {low}, got {value!r}")
+        if self.k_rule not in ("infomap", "eigengap"):
+            raise ValueError(f"StickyHMM: k_rule must be 'infomap' or 'eigengap', got "
+                             f"{self.k_rule!r}")
         if not 0 < self.stay < 1:
             raise ValueError(f"StickyHMM: stay must lie in (0, 1), got {self.stay!r}")
         if self.min_states > self.max_states:
