@@ -75,6 +75,21 @@ def test_sticky_hmm_recovers_the_walls():
     assert rec["summary"]["n_states"] == 120 and rec["summary"]["lag"] > 1
 
 
+def test_sticky_hmm_finds_the_number_of_walls_by_the_map_equation():
+    """Unknown-k track: k is the number of modules of the map equation on the lag graph."""
+    pytest.importorskip("infomap", reason="pip install '.[methods]'")
+    from smcbench.methods import MethodSpec
+    rec = evaluate(MethodSpec(STICKY, {}), "wall", seeds=[0], tracks=["unknown-k"],
+                   overrides=WALL, limits=LIMITS, command="test")[0]
+    assert rec["status"] == "ok", rec["error"]
+    # on this small world (24,000 train steps) the map equation finds k = 4 for 5 walls
+    assert abs(rec["summary"]["k"] - WALL["n_walls"]) <= 1, rec["summary"]
+    assert rec["metrics"]["ari"] > chance("wall", WALL)["ari"] + 0.4, rec["metrics"]
+    bad = run(STICKY, "wall", WALL, {"k_rule": "bic"})[0]
+    assert bad["status"] == "error"
+    assert "k_rule must be 'infomap' or 'eigengap', got 'bic'" in bad["error"]["message"]
+
+
 def test_sticky_hmm_refuses_a_discrete_body_in_one_line():
     rec = run(STICKY, "objects", OBJECTS)[0]
     assert rec["status"] == "error"
