@@ -24,15 +24,15 @@ def what_solves(gaps: list[analysis.ChallengeGap], path: str | Path) -> Path:
     require_matplotlib()
     if not gaps:
         raise ValueError("what solves what: no challenge column has records")
-    methods = sorted({r.method for g in gaps for r in g.rows})
+    methods = sorted({r.method for g in gaps for r in g.rows if r.gap is not None})
     colour = dict(zip(methods, tab20(len(methods))))
-    height = 1.2 + 0.32 * max(1, max(len(g.rows) for g in gaps))
-    with figure((3.2 * len(gaps) + 1.0, height + 0.9)) as fig:
-        axes = fig.subplots(1, len(gaps), squeeze=False)[0]
+    place = {m: len(methods) - 1 - i for i, m in enumerate(methods)}   # first method on top
+    with figure((2.9 * len(gaps) + 1.6, 1.6 + 0.3 * max(1, len(methods)))) as fig:
+        axes = fig.subplots(1, len(gaps), squeeze=False, sharey=True)[0]
         for ax, g in zip(axes, gaps):
             rows = [r for r in g.rows if r.gap is not None]
-            y = np.arange(len(rows))[::-1]
-            for yi, r in zip(y, rows):
+            for r in rows:
+                yi = place[r.method]
                 mean = float(np.clip(r.gap.mean, *XLIM))
                 ax.barh(yi, mean, color=colour[r.method], height=0.6)
                 if r.gap.half_width is not None:
@@ -42,9 +42,7 @@ def what_solves(gaps: list[analysis.ChallengeGap], path: str | Path) -> Path:
                 ax.plot(dots, np.full(len(dots), yi), "o", ms=2.5, color="0.15", alpha=0.7)
             ax.axvline(0.0, color="0.3", lw=1)
             ax.axvline(1.0, color="0.3", lw=1, ls="--")
-            ax.set_yticks(y, [r.method for r in rows])
             ax.set_xlim(*XLIM)
-            ax.set_ylim(-0.7, max(len(rows), 1) - 0.3)
             ax.set_xlabel("gap closed (0 baseline, 1 ceiling)")
             base = (f"{g.baseline} {g.baseline_score.mean:.3f}" if g.baseline_score else "–")
             top = (f"{g.ceiling} {g.ceiling_score.mean:.3f}" if g.ceiling_score else "–")
@@ -54,6 +52,8 @@ def what_solves(gaps: list[analysis.ChallengeGap], path: str | Path) -> Path:
                 ax.text(0.5, 0.5, "no method beyond\nthe paper's", transform=ax.transAxes,
                         ha="center", va="center", color="0.4")
             ax.grid(True, axis="x", color="0.9", lw=0.6)
+        axes[0].set_yticks([place[m] for m in methods], methods)
+        axes[0].set_ylim(-0.7, max(len(methods), 1) - 0.3)
         fig.suptitle("What solves what: share of the gap between the best paper baseline and "
                      "the ceiling closed on each challenge (mean, 95 % t interval, seeds)")
         fig.tight_layout()
