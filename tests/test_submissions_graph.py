@@ -134,12 +134,30 @@ def noisy_scenes(noise_sd: float, n_patches: int = 300, n_scenes: int = 6, seed:
     return np.concatenate(sensor), np.concatenate(episode), np.concatenate(truth)
 
 
-def test_tolerant_patch_states_find_the_noise_radius_and_the_patches_under_it():
+def pipeline_module():
+    """The shared ``_pipeline.py`` (a copy in a submission folder), imported by path."""
     import importlib.util
     where = importlib.util.spec_from_file_location("pipeline_copy", SUBMISSIONS / "sr" / "_pipeline.py")
     module = importlib.util.module_from_spec(where)
     where.loader.exec_module(module)
-    cls = module.TolerantPatchStates
+    return module
+
+
+def test_reference_scenes_follow_the_share_of_a_scene_the_walk_visits():
+    refs = pipeline_module().reference_scenes
+    grid = np.array([(x, y) for x in range(10) for y in range(10)])
+    rng = np.random.default_rng(0)
+    half = np.concatenate([grid[rng.choice(100, 50, replace=False)] for _ in range(8)])
+    episode = np.repeat(np.arange(7, -1, -1), 50)             # scene ids in any order
+    # half of the positions per scene: 1 - 0.5^n >= 0.95 needs n = 5 scenes, the first ones
+    assert refs(half, episode, [0, 0], [9, 9], 0.95, 20) == [7, 6, 5, 4, 3]
+    assert refs(half, episode, [0, 0], [9, 9], 0.95, 2) == [7, 6]
+    full = np.concatenate([grid] * 3)
+    assert refs(full, np.repeat([2, 0, 1], 100), [0, 0], [9, 9], 0.95, 20) == [2]
+
+
+def test_tolerant_patch_states_find_the_noise_radius_and_the_patches_under_it():
+    cls = pipeline_module().TolerantPatchStates
     sensor, episode, truth = noisy_scenes(0.01)
     model = cls(seed=0).fit(sensor, episode)
     # same patch: ~0.01 * sqrt(2 * 9) = 0.04 apart; different patches ~1.2 apart

@@ -10,7 +10,10 @@ description states it, exactly as the paper's baselines do:
   (K = 430, as in the paper) and the row-normalised counts of consecutive steps, ``T``;
 * discrete moves, patch readings (the objects) — exact patch states of the first scene and the
   recurrence frequency, over scenes, of its differential transitions; states never seen in the
-  first scene go to the least recurrent group (the first scene's background).  Where no
+  first scene go to the least recurrent group (the first scene's background).  Where the walk
+  explores a scene only in part, the next scenes are added as references
+  (:func:`reference_scenes`): the states are their patches and their recurrence counts are
+  summed.  Where no
   reading of a later scene equals a first-scene patch exactly (sensor noise), a patch state is
   instead a first-scene patch up to the noise (:class:`TolerantPatchStates`);
 * receptive fields with a saccade set (the retina) — no state graph: the toolkit's visual-field
@@ -55,7 +58,8 @@ class GraphPipeline:
     """
 
     def __init__(self, *, seed: int = 0, n_contingencies: int | None = None,
-                 n_states: int = 430, salient: float = 1.0, n_codes: int = 10):
+                 n_states: int = 430, salient: float = 1.0, n_codes: int = 10,
+                 coverage: float = 0.95, max_references: int = 20):
         if not isinstance(n_states, int) or n_states < 2:
             raise ValueError(f"n_states must be an integer >= 2, got {n_states!r}")
         if n_contingencies is not None and (not isinstance(n_contingencies, int) or n_contingencies < 1):
@@ -65,6 +69,12 @@ class GraphPipeline:
         self.n_states = n_states
         self.salient = salient
         self.n_codes = n_codes
+        if not (isinstance(coverage, (int, float)) and 0 < coverage <= 1):
+            raise ValueError(f"coverage must be a number in (0, 1], got {coverage!r}")
+        if not (isinstance(max_references, int) and max_references >= 1):
+            raise ValueError(f"max_references must be an integer >= 1, got {max_references!r}")
+        self.coverage = float(coverage)
+        self.max_references = max_references
 
     # -- the rule that differs between submissions --------------------------------------------------
     def partition(self, transitions: sp.csr_matrix) -> np.ndarray:
@@ -86,8 +96,9 @@ class GraphPipeline:
             self._fit_pixels(obs)
         self.summary_ = {"n_states": int(len(self.partition_)),
                          "n_subgraphs": int(self.partition_.max()) + 1, **self.info_}
-        if getattr(self, "patch_radius_", 0.0) > 0:
+        if self.form_ == "patches":
             self.summary_["patch_radius"] = self.patch_radius_
+            self.summary_["n_reference_scenes"] = self.n_references_
         return self
 
     def predict(self, obs: smcbench.Observations) -> np.ndarray:
@@ -118,14 +129,22 @@ class GraphPipeline:
         self.fallback_ = int(np.bincount(self.partition_[model.states_]).argmax())
 
     def _fit_patches(self, obs: smcbench.Observations) -> None:
-        first = obs.episode == obs.episode[0]
-        model = TolerantPatchStates(self.seed).fit(obs.sensor, np.asarray(obs.episode))
-        if model.radius_ == 0.0:                # exact readings: the paper's states, unchanged
-            model = PatchStates(salient=self.salient).fit(obs.sensor[first])
-        self.patch_radius_ = float(model.radius_) if hasattr(model, "radius_") else 0.0
+        episode = np.asarray(obs.episode)
+        model = TolerantPatchStates(self.seed).fit(obs.sensor, episode)
+        self.patch_radius_ = float(model.radius_)
+        refs = [episode[0]]
+        if model.radius_ == 0.0:                # exact readings: the paper's states
+            d = obs.description
+            refs = reference_scenes(obs.motor, episode, d["motor_low"], d["motor_high"],
+                                    self.coverage, self.max_references)
+            model = PatchStates(salient=self.salient).fit(obs.sensor[np.isin(episode, refs)])
         states = model.transform(obs.sensor)
-        recur, presence = graph.recurrence_counts(states, obs.motor, obs.episode, model.n_states)
-        n_scenes = np.unique(obs.episode).size
+        recur = sum(graph.recurrence_counts(states, obs.motor, episode, model.n_states,
+                                            reference=int(r))[0] for r in refs)
+        seen = np.unique(np.column_stack([states, episode])[states >= 0], axis=0)
+        presence = np.bincount(seen[:, 0], minlength=model.n_states)
+        n_scenes = np.unique(episode).size
+        self.n_references_ = len(refs)
         self.transition_matrix_ = (recur / n_scenes).tocsr()
         self.states_model_ = model
         self.partition_ = np.asarray(self.partition(self.transition_matrix_), dtype=np.int64)
@@ -150,6 +169,23 @@ class GraphPipeline:
                                            int(obs.description["n_commands"]))
         self.partition_ = np.zeros(1, np.int64)
         self.fallback_ = 0
+
+
+def reference_scenes(motor: np.ndarray, episode: np.ndarray, low, high, coverage: float,
+                     most: int) -> list:
+    """The first train scenes to take as references: as many as make a patch of a recurring
+    object seen in at least one of them with probability ``coverage``, if each scene's walk
+    visits the fraction ``f`` of the sensor positions that the first scene's walk visits
+    (``n = log(1 - coverage) / log(1 - f)``, 1 when the walk covers the scene; at most
+    ``most``).  A local walk explores a scene only in part, and the patches of one scene then
+    leave most of an object without a state."""
+    first = episode == episode[0]
+    grid = int(np.prod(np.asarray(high, np.int64) - np.asarray(low, np.int64) + 1))
+    seen = np.unique(np.asarray(motor)[first].reshape(int(first.sum()), -1), axis=0)
+    f = min(len(seen) / max(grid, 1), 1.0)
+    n = 1 if f >= coverage else int(np.ceil(np.log(1 - coverage) / np.log(1 - f)))
+    order = episode[np.sort(np.unique(episode, return_index=True)[1])]
+    return list(order[:max(1, min(n, most))])
 
 
 class TolerantPatchStates:
