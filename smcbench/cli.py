@@ -241,8 +241,11 @@ def cmd_plot(args: argparse.Namespace) -> int:
         from .analysis import what_solves_what
         from .leaderboard import load_records
         from .plot import what_solves
-        records = [rec for _, rec in load_records(Path(args.results))]
-        paths = [what_solves(what_solves_what(records), Path(args.out) / "what-solves.png")]
+        gaps = what_solves_what([rec for _, rec in load_records(Path(args.results))])
+        if not gaps:
+            raise CLIError(f"{args.results}: no records of a challenge column (wall-lowdata, "
+                           "wall-unknown-k, objects-local, objects-noisy); nothing to plot")
+        paths = [what_solves(gaps, Path(args.out) / "what-solves.png")]
     elif args.challenges:
         paths = plot_challenges(Path(args.out), seed=args.seed)
     else:

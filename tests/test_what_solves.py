@@ -146,7 +146,7 @@ def test_cli_writes_the_section_and_fills_the_readme_markers(tmp_path, capsys):
     assert analysis.WHAT_SOLVES_TITLE not in plain.read_text()
 
 
-def test_plot_what_solves(tmp_path):
+def test_plot_what_solves(tmp_path, capsys):
     pytest.importorskip("matplotlib")
     from smcbench import plot
     recs = column("wall-lowdata", {"spectral": [0.2] * 3, "@truth": [1.0] * 3,
@@ -165,3 +165,7 @@ def test_plot_what_solves(tmp_path):
     assert cli.main(["plot", "--what-solves", "--results", str(results),
                      "--out", str(tmp_path / "docs")]) == 0
     assert (tmp_path / "docs" / "what-solves.png").is_file()
+    (tmp_path / "empty").mkdir()
+    assert cli.main(["plot", "--what-solves", "--results", str(tmp_path / "empty"),
+                     "--out", str(tmp_path / "docs2")]) == 1
+    assert "no records of a challenge column" in capsys.readouterr().err
