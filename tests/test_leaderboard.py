@@ -143,29 +143,30 @@ def test_leaderboard_refuses_untrustworthy_records_naming_the_file(quick_results
 
 
 def test_a_record_of_an_older_dataset_version_is_refused_and_not_kept(tmp_path, capsys):
-    """objects v2 keeps v1's data but scores it otherwise: a v1 record, even on identical content,
-    is stale. The leaderboard refuses it naming the dataset and both versions; ``evaluate`` and
+    """A new version of a dataset may keep the old data but score it otherwise: a record of the
+    previous version, even on identical content, is stale. The leaderboard refuses it naming
+    the dataset and both versions; ``evaluate`` and
     ``reproduce`` do not keep it (:func:`is_current` with the spec's version)."""
     from smcbench.records import is_current
     spec = resolve("objects")
-    assert spec.version == "2"
+    now, before = spec.version, str(int(spec.version) - 1)
     results = tmp_path / "results"
     old = synthetic_record("objects", "@truth", "known-k", 0, score=1.0)
-    old["dataset"]["version"] = "1"
+    old["dataset"]["version"] = before
     path = write_record(results, seal(old))
-    with pytest.raises(LeaderboardError, match=r"dataset 'objects' version '1' differs from the "
-                                               r"spec's version '2'") as exc:
+    with pytest.raises(LeaderboardError, match=rf"dataset 'objects' version '{before}' differs from "
+                                               rf"the spec's version '{now}'") as exc:
         load_records(results, variants=True)
     assert str(path) in str(exc.value)
     code, _, err = run_main(capsys, "leaderboard", "--variants", "--results", str(results),
                             "--out", str(tmp_path / "lb.md"))
-    assert code == 1 and "version '1' differs from the spec's version '2'" in err
+    assert code == 1 and f"version '{before}' differs from the spec's version '{now}'" in err
     assert err.count("\n") == 1 and not (tmp_path / "lb.md").exists()
     code_hash, content = old["method"]["code_sha256"], old["dataset"]["content_sha256"]
     overrides = old["dataset"]["overrides"]
     assert is_current(path, code_hash, content, overrides)           # by code and data alone
     assert not is_current(path, code_hash, content, overrides, spec.version)
-    assert is_current(path, code_hash, content, overrides, "1")
+    assert is_current(path, code_hash, content, overrides, before)
 
 
 def test_a_record_of_a_renamed_reference_row_is_refused(tmp_path):
