@@ -9,4 +9,12 @@ from .spec import resolve
 from .observations import Observations, Queries, Truth
 from .versions import __version__
 
-__all__ = ["Dataset", "Observations", "Queries", "Truth", "load", "resolve", "__version__"]
+
+def import_log(log, map_file, out):
+    """Import a recorded ROS log into a dataset folder (:func:`smcbench.ros.import_log`)."""
+    from .ros import import_log as run
+    return run(log, map_file, out)
+
+
+__all__ = ["Dataset", "Observations", "Queries", "Truth", "import_log", "load", "resolve",
+           "__version__"]

@@ -1,4 +1,5 @@
-"""The simulated worlds, by name: the paper's three, and any registered by another package.
+"""The worlds, by name: the paper's three simulated ones, ``recorded`` (a robot's imported log),
+and any registered by another package.
 
 A world is one module (a frozen dataclass subclassing :class:`~smcbench.worlds.base.World`) plus
 one spec file.  Another package registers its worlds through the entry point group
@@ -13,11 +14,12 @@ from typing import Iterator, Mapping
 
 from .base import OBS_COLUMNS, QuerySet, Rollout, ScoredSteps, World
 from .objects import Objects
+from .recorded import Recorded
 from .retina import Retina
 from .wall import Wall
 
 ENTRY_POINT_GROUP = "smcbench.worlds"
-BUILT_IN: dict[str, type[World]] = {w.name: w for w in (Wall, Objects, Retina)}
+BUILT_IN: dict[str, type[World]] = {w.name: w for w in (Wall, Objects, Retina, Recorded)}
 
 
 class WorldError(ValueError):
@@ -84,4 +86,4 @@ def _load_entry(ep) -> type[World]:
 WORLDS: Mapping[str, type[World]] = _Registry()
 
 __all__ = ["OBS_COLUMNS", "QuerySet", "Rollout", "ScoredSteps", "World", "WORLDS", "WorldError",
-           "ENTRY_POINT_GROUP", "Wall", "Objects", "Retina"]
+           "ENTRY_POINT_GROUP", "Wall", "Objects", "Retina", "Recorded"]

@@ -207,6 +207,9 @@ class World:
     quick_overrides: ClassVar[dict[str, Any]] = {}
     #: the colour-bar label of a fitted method's transition matrix in figures
     transition_label: ClassVar[str] = "$T_{pq}$ (log scale)"
+    #: a world of imported recordings (no simulator): its datasets have their own leaderboard
+    #: section, outside the headline, the certification and the summary
+    recorded: ClassVar[bool] = False
 
     @property
     def map_shape(self) -> tuple[int, int] | None:
