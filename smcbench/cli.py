@@ -66,7 +66,8 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     from .methods import MethodError
     from .records import RecordError
     from .spec import SpecError
-    return (CLIError, SpecError, MethodError, ConfinementError, RecordError, LeaderboardError,
+    from .ros.errors import IMPORT_ERRORS
+    return (CLIError, SpecError, MethodError, *IMPORT_ERRORS, ConfinementError, RecordError, LeaderboardError,
             LogError, VerifyError, FileNotFoundError, PermissionError, IsADirectoryError)
 
 
@@ -115,6 +116,15 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 def cmd_info(args: argparse.Namespace) -> int:
     print(log_info(Path(args.file), as_json=args.json))
+    return 0
+
+
+def cmd_import(args: argparse.Namespace) -> int:
+    from .ros import import_log
+    folder = import_log(Path(args.log), Path(args.map), Path(args.out))
+    print(folder)
+    if args.summary:
+        print(instance_summary(folder), file=sys.stderr)
     return 0
 
 
@@ -305,6 +315,22 @@ def _add_data_commands(sub: Any) -> None:
     s.add_argument("--json", action="store_true", help="print the description as JSON")
     s.set_defaults(func=cmd_info)
 
+    s = sub.add_parser("import", help="import a recorded ROS log (MCAP, ROS 1 bag, ROS 2 bag "
+                       "folder) as a dataset", description="Read the topics an import map "
+                       "names from a recorded robot log, resample them onto one step clock "
+                       "(zero-order hold), cut episodes and a time-ordered train/test split, "
+                       "and write a dataset folder of the 'recorded' world (train/test MCAP, "
+                       "manifest, spec/NAME.json). Evaluate it with `smcbench evaluate "
+                       "--dataset DIR`. The map format is in the README, section 'Your own robot'.")
+    s.add_argument("log", help="a ROS 2 .mcap file, a ROS 1 .bag, or a ROS 2 bag folder "
+                   "(the last two need: pip install 'smcbench[ros]')")
+    s.add_argument("--map", required=True, metavar="MAP.json",
+                   help="the import map: which message fields are motor, command, sensor, truth")
+    s.add_argument("--out", required=True, metavar="DIR", help="the dataset folder to write")
+    s.add_argument("--summary", action="store_true", help="print the instance's summary")
+    s.add_argument("--quiet", action="store_true", help="no progress lines")
+    s.set_defaults(func=cmd_import)
+
     s = sub.add_parser("export", help="export a log as per-step JSON messages for Foxglove")
     s.add_argument("--foxglove", nargs=2, metavar=("IN.mcap", "OUT.mcap"), required=True,
                    help="read the log IN.mcap, write per-step JSON messages to OUT.mcap")
@@ -370,7 +396,9 @@ def _add_evaluation_commands(sub: Any) -> None:
                         "predictive distribution), the shortcut suite @shortcut-static, "
                         "@shortcut-lookup, @shortcut-description, @shortcut-sensor, "
                         "@shortcut-time, and @bound-single-reading")
-    s.add_argument("--dataset", required=True, metavar="NAME", help="standard dataset name or 'all'")
+    s.add_argument("--dataset", required=True, metavar="NAME",
+                   help="standard dataset name, 'all', or a dataset folder (an imported "
+                        "recording: every seed is then a method seed on its one instance)")
     s.add_argument("--seeds", default="0", help="instance seeds, e.g. 0-4 or 0,3 (default 0)")
     g = s.add_mutually_exclusive_group()
     g.add_argument("--known-k", action="store_true", help="only the known-k track")

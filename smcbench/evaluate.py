@@ -97,7 +97,13 @@ def evaluate(method: str | MethodSpec,
     # fail early, in this process, on a bad name; the workers must find the same code
     code = tk.method_code_hash(mspec.name)
     items = list(dataset) if isinstance(dataset, (list, tuple)) else [dataset]
-    specs = [d if isinstance(d, DatasetSpec) else resolve(d, overrides) for d in items]
+    # a dataset folder (an imported recording) is evaluated where it is: it cannot be generated
+    folders = [Path(d) if not isinstance(d, DatasetSpec) and Path(d).is_dir() else None
+               for d in items]
+    specs = [d if isinstance(d, DatasetSpec) else folder_spec(f) if f is not None
+             else resolve(d, overrides) for d, f in zip(items, folders)]
+    if private_seed and any(folders):
+        raise ValueError("--private-seed draws a fresh instance: a dataset folder has only its own")
     for t in tracks:
         if t not in TRACKS:
             raise ValueError(f"unknown track {t!r} (known: {', '.join(TRACKS)})")
@@ -117,7 +123,7 @@ def evaluate(method: str | MethodSpec,
     sandbox.resume()
     try:
         return _evaluate_on(pool, mspec, code, specs, list(seeds), list(tracks), results,
-                            private_seed, limits, command, key, hide, force)
+                            private_seed, limits, command, key, hide, force, folders)
     except KeyboardInterrupt:
         ex.stop(pool)             # the runs in progress end now, their methods' trees killed
         raise
@@ -129,15 +135,18 @@ def evaluate(method: str | MethodSpec,
 def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], seeds: list[int],
                  tracks: list[str], results: Path | None, private_seed: bool,
                  limits: dict | None, command: str, key, hide: list[str],
-                 force: bool = False) -> list[dict]:
+                 force: bool = False, folders: list[Path | None] | None = None) -> list[dict]:
     """:func:`evaluate`'s submitting side: prepare the instances, run, write as records come."""
     from .files import remove_stale_temporaries
+    folders = folders or [None] * len(specs)
     instances = [(spec, seed) for spec in specs for seed in seeds]
+    where = [str(f) if f is not None else None for f in folders for _ in seeds]
     content: list[str | None] = [None] * len(instances)
     if not private_seed:   # generated where they are used; the hash each task must find is the first one's
         logger.info(f"preparing {len(instances)} dataset instance(s) (generated where missing)")
         for i, info, exc in ex.completed(pool, tk.prepare_instance,
-                                         [tk.instance_task(s, seed) for s, seed in instances]):
+                                         [tk.instance_task(s, seed, folder=f) for (s, seed), f
+                                          in zip(instances, where)]):
             if exc is not None:
                 raise exc
             content[i] = info["content_sha256"]
@@ -150,7 +159,7 @@ def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], s
     groups = [tracks] if private_seed else [[t] for t in tracks]
     tasks = [tk.run_description(mspec, spec, seed, group, code_sha256=code,
                                 content_sha256=content[i], command=command, limits=limits,
-                                private=private_seed, hide=hide)
+                                private=private_seed, hide=hide, folder=where[i])
              for i, (spec, seed) in enumerate(instances) for group in groups]
     out: list[list[dict] | None] = [None] * len(tasks)
     # resume: a record made by this code on this data and dataset version with these overrides
@@ -191,6 +200,15 @@ def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], s
                 bar.update()
             out[i] = recs
     return [r for recs in out for r in recs or []]
+
+
+def folder_spec(folder: Path) -> DatasetSpec:
+    """The spec of a dataset folder (its manifest's), its content hash pinned as the folder's:
+    a run on it is of exactly these bytes.  Every run seed is then a method seed on the one
+    instance the folder holds."""
+    from .storage import read_manifest
+    manifest = read_manifest(folder)
+    return DatasetSpec.from_json(manifest["spec"], {})
 
 
 def load_spec(spec: DatasetSpec, seed: int) -> Dataset:

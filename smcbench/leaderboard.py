@@ -432,6 +432,11 @@ STATS_TEXT = (
     "are never ranked or tested. The per-seed values: `smcbench leaderboard --csv FILE` (or "
     "`--json FILE`).")
 
+RECORDED_TITLE = "## Recorded datasets (imported robot logs)"
+RECORDED_TEXT = ("Datasets imported from recorded robot logs (`smcbench import`), ranked by the "
+                 "bits per query gained over the marginal on held-out recorded transitions; ARI "
+                 "and AMI where the log maps a truth topic. They are not in the headline, the "
+                 "certification or the summary.")
 SUMMARY_TITLE = "## Summary: mean rank over datasets and tracks"
 INCOMPLETE_TITLE = "## Incomplete entries (not ranked in the summary)"
 
@@ -440,8 +445,12 @@ def _board(records: list[dict], keys=None) -> tuple[str, list[str]]:
     """The markdown and one warning line per incomplete entry."""
     records = _typed(records)
     verified = verifier(records, keys)
-    sections = [Section(name, track, recs, verified)
-                for (name, track), recs in _sections(records).items()]
+    everything = [Section(name, track, recs, verified)
+                  for (name, track), recs in _sections(records).items()]
+    # a robot's recorded dataset is no benchmark of the paper's: its own section, out of the
+    # certification, the headline and the summary
+    recorded = [sec for sec in everything if WORLDS[sec.world].recorded]
+    sections = [sec for sec in everything if not WORLDS[sec.world].recorded]
     out = ["# smcbench leaderboard", "", HEADER, "", STATS_TEXT, ""]
     certs = certificates(records, HEADLINE_TRACK,
                          [n for n in dict.fromkeys(sec.name for sec in sections)])
@@ -462,6 +471,11 @@ def _board(records: list[dict], keys=None) -> tuple[str, list[str]]:
             if sec.name.startswith("wall-sweep-"):
                 out += [f"### {sec.heading}", ""] + section_table(
                     sec.name, sec.track, [], verified, sec)[0] + [""]
+    if recorded:
+        out += [RECORDED_TITLE, "", RECORDED_TEXT, ""]
+        for sec in recorded:
+            out += [f"### {sec.heading}", ""] + section_table(
+                sec.name, sec.track, [], verified, sec)[0] + [""]
     summary, incomplete, warnings = summary_tables(sections)
     if summary:
         out += [SUMMARY_TITLE, ""] + summary + [

@@ -16,6 +16,7 @@ import secrets
 import socket
 import threading
 import time
+from pathlib import Path
 from typing import Any, Sequence
 
 from ..dataset import in_memory, open_folder
@@ -40,22 +41,27 @@ def _spec_json(spec: DatasetSpec) -> dict[str, Any]:
     return json.loads(json.dumps(spec.to_json(), sort_keys=True))
 
 
-def instance_task(spec: DatasetSpec, seed: int) -> dict[str, Any]:
-    """What a worker needs to generate (or find) one instance: the spec and the seed."""
-    return {"spec": _spec_json(spec), "pinned": dict(spec.content_sha256), "seed": int(seed)}
+def instance_task(spec: DatasetSpec, seed: int, folder: str | None = None) -> dict[str, Any]:
+    """What a worker needs to generate (or find) one instance: the spec and the seed, or the
+    folder that holds it (a dataset that cannot be generated, such as an imported recording;
+    it must be at the same path on every worker)."""
+    out = {"spec": _spec_json(spec), "pinned": dict(spec.content_sha256), "seed": int(seed)}
+    if folder is not None:
+        out["folder"] = str(folder)
+    return out
 
 
 def run_description(method: MethodSpec, spec: DatasetSpec, seed: int, tracks: Sequence[str], *,
                     code_sha256: str | None, content_sha256: str | None, command: str = "",
                     limits: dict | None = None, private: bool = False,
-                    hide: Sequence[str] = ()) -> dict[str, Any]:
+                    hide: Sequence[str] = (), folder: str | None = None) -> dict[str, Any]:
     """The runs of one method on one instance, in ``tracks``, as plain data.
 
     ``private``: the worker draws fresh instance and test seeds itself (they never exist in
     the submitting process), simulates the instance in memory, and runs every track on it under
     full confinement.  ``hide``: more folders the method must not see (a signing key's).
     """
-    return {**instance_task(spec, seed),
+    return {**instance_task(spec, seed, folder),
             "method": {"name": method.name, "params": dict(method.params)}, "tracks": list(tracks),
             "code_sha256": code_sha256, "content_sha256": content_sha256, "command": command,
             "limits": dict(limits or {}), "private": bool(private), "hide": [str(p) for p in hide]}
@@ -78,7 +84,7 @@ def prepare_instance(task: dict[str, Any]) -> dict[str, Any]:
     (:func:`smcbench.states.precompute_states`); return its content hash."""
     spec = spec_from_task(task)
     t0 = time.perf_counter()
-    folder = generate_here(spec, task["seed"])
+    folder = Path(task["folder"]) if task.get("folder") else generate_here(spec, task["seed"])
     t1 = time.perf_counter()
     precompute_states(open_folder(folder).observations("train"), int(task["seed"]),
                       int(spec.evaluation["threads"]))
@@ -94,8 +100,8 @@ _held: dict[int, tuple] = {}
 _held_lock = threading.Lock()
 
 
-def _instance(spec: DatasetSpec, seed: int) -> Instance:
-    folder = generate_here(spec, seed)
+def _instance(spec: DatasetSpec, seed: int, folder: str | None = None) -> Instance:
+    folder = Path(folder) if folder else generate_here(spec, seed)
     key = ("folder", str(folder), read_manifest(folder)["content_sha256"])
     me = threading.get_ident()
     with _held_lock:
@@ -157,7 +163,7 @@ def run_task(task: dict[str, Any]) -> list[dict[str, Any]]:
                                   observable_only=True))
     else:
         t0 = time.perf_counter()
-        inst = _instance(spec, seed)
+        inst = _instance(spec, seed, task.get("folder"))
         inst.train, inst.test, inst.queries              # read now: the profile's loading stage
         load_s = time.perf_counter() - t0
         expected = task.get("content_sha256")
