@@ -10,7 +10,7 @@ from smcbench.cli import build_parser
 
 from conftest import run_main
 
-COMMANDS = ["datasets", "cards", "generate", "verify", "info", "export", "leaderboard",
+COMMANDS = ["datasets", "cards", "generate", "verify", "info", "import", "export", "leaderboard",
             "reproduce", "keygen", "plot", "evaluate"]
 
 

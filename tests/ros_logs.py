@@ -1,0 +1,107 @@
+"""Real ROS 2 MCAP logs for the import tests, written with mcap-ros2-support's own CDR writer.
+
+A small wall world is recorded as a robot would log it: ``/joint_states`` (JointState, the
+motor angle and a second joint) at 50 Hz, ``/cmd`` (Float64MultiArray, the command) at 50 Hz,
+``/scan`` (LaserScan, the distance reading and two derived beams) at 25 Hz with one stretch
+dropped, ``/wall`` (Int32, the hidden wall position) at 10 Hz; episodes are separated by a
+silence of one second.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace as M
+
+import numpy as np
+
+from smcbench.ros.standard import DEFINITIONS
+from smcbench.worlds import Wall
+
+RATE_HZ = 50
+PERIOD_NS = 1_000_000_000 // RATE_HZ
+T0_NS = 1_700_000_000 * 1_000_000_000
+
+
+def stamp(t_ns: int) -> M:
+    return M(sec=int(t_ns // 1_000_000_000), nanosec=int(t_ns % 1_000_000_000))
+
+
+def header(t_ns: int, frame: str) -> M:
+    return M(stamp=stamp(t_ns), frame_id=frame)
+
+
+def wall_rollout(n_episodes: int = 6, steps: int = 1500, seed: int = 0):
+    """A wall world's episodes (three wall positions, babbling motor) as plain arrays."""
+    world = Wall(n_walls=3, p_env=0.003, train_steps=n_episodes * steps, episode_steps=steps,
+                 test_steps=steps)
+    roll = world.rollout({}, "train", np.random.default_rng(seed))
+    return world, roll
+
+
+def write_robot_log(path: Path, n_episodes: int = 6, steps: int = 1500, seed: int = 0,
+                    drop: tuple[int, int] | None = (700, 760), gap_s: float = 1.0,
+                    backwards: bool = False, scan_every: int = 2) -> dict:
+    """Record the rollout as ROS 2 messages; return what was recorded (for the assertions).
+
+    ``drop``: (first, last) step of episode 1 whose ``/scan`` messages are missing;
+    ``backwards``: one ``/wall`` message logged earlier than the one before it.
+    """
+    from mcap_ros2.writer import Writer
+
+    world, roll = wall_rollout(n_episodes, steps, seed)
+    theta = roll.obs["motor"][:, 0]
+    command = roll.obs["command"][:, 0]
+    reading = roll.obs["sensor"][:, 0]
+    wall = roll.truth["wall"]
+    episode = roll.obs["episode"]
+    gap_ns = int(gap_s * 1e9)
+    t = T0_NS + np.arange(len(theta)) * PERIOD_NS + episode * gap_ns
+    with open(path, "wb") as f:
+        w = Writer(f)
+        schemas = {name: w.register_msgdef(name, DEFINITIONS[name]) for name in
+                   ("sensor_msgs/msg/JointState", "std_msgs/msg/Float64MultiArray",
+                    "sensor_msgs/msg/LaserScan", "std_msgs/msg/Int32")}
+        wall_times = []
+        for i in range(len(theta)):
+            ti = int(t[i])
+            w.write_message("/joint_states", schemas["sensor_msgs/msg/JointState"], M(
+                header=header(ti, "base"), name=["theta", "other"],
+                position=[float(theta[i]), 0.5], velocity=[], effort=[]), log_time=ti,
+                publish_time=ti)
+            w.write_message("/cmd", schemas["std_msgs/msg/Float64MultiArray"], M(
+                layout=M(dim=[M(label="theta", size=1, stride=1)], data_offset=0),
+                data=[float(command[i])]), log_time=ti, publish_time=ti)
+            dropped = drop is not None and episode[i] == 1 and \
+                drop[0] <= roll.obs["t"][i] <= drop[1]
+            if i % scan_every == 0 and not dropped:
+                w.write_message("/scan", schemas["sensor_msgs/msg/LaserScan"], M(
+                    header=header(ti, "laser"), angle_min=-0.1, angle_max=0.1,
+                    angle_increment=0.1, time_increment=0.0, scan_time=0.04, range_min=0.05,
+                    range_max=float(world.s_max),
+                    ranges=[float(reading[i]), float(2 * reading[i]), float("inf")],
+                    intensities=[]), log_time=ti, publish_time=ti)
+            if i % 5 == 0:
+                lt = ti
+                if backwards and len(wall_times) == 10:
+                    lt = wall_times[-1] - 1
+                wall_times.append(lt)
+                w.write_message("/wall", schemas["std_msgs/msg/Int32"], M(data=int(wall[i])),
+                                log_time=lt, publish_time=lt)
+        w.finish()
+    return {"world": world, "roll": roll, "times": t}
+
+
+def robot_map(**changes) -> dict:
+    """The map of :func:`write_robot_log`'s log (``changes`` replace top-level fields)."""
+    m = {
+        "name": "test-robot",
+        "clock": {"rate_hz": RATE_HZ},
+        "motor": ["/joint_states.position[0]"],
+        "command": ["/cmd.data[0]"],
+        "sensor": ["/scan.ranges[0]"],
+        "episodes": {"gap_s": 0.3, "min_steps": 100},
+        "split": {"test_fraction": 0.34},
+        "truth": {"name": "wall", "paths": ["/wall.data"]},
+        "prediction": {"outcome_bins": 12, "context_bins": 8, "horizons": [1, 5], "window": 40},
+    }
+    m.update(changes)
+    return m

@@ -1,0 +1,220 @@
+"""Importing recorded ROS 2 logs: real MCAP files written by mcap-ros2-support's CDR writer."""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mcap_ros2", reason="the ros extra: pip install -e .[ros] (CI installs it)")
+sys.path.insert(0, str(Path(__file__).parent))
+
+from ros_logs import PERIOD_NS, RATE_HZ, robot_map, write_robot_log  # noqa: E402
+
+from smcbench.dataset import open_folder  # noqa: E402
+from smcbench.ros import MapError, import_log  # noqa: E402
+from smcbench.ros.source import SourceError  # noqa: E402
+from smcbench.ros.timeline import TimelineError  # noqa: E402
+from smcbench.storage import verify  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ros")
+    log = root / "robot.mcap"
+    info = write_robot_log(log)
+    return log, info, root
+
+
+def _import(root: Path, log: Path, folder: str, **changes) -> Path:
+    mp = root / f"{folder}.json"
+    mp.write_text(json.dumps(robot_map(**changes)))
+    return import_log(log, mp, root / folder)
+
+
+@pytest.fixture(scope="module")
+def imported(recording):
+    log, info, root = recording
+    return _import(root, log, "imported"), info
+
+
+def test_the_vectorised_decoder_reads_what_the_ros2_decoder_reads(recording):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from smcbench.ros.importer import decode_series
+    from smcbench.ros.paths import parse_path
+    from smcbench.ros.source import read_topics
+    log, _, _ = recording
+    paths = [parse_path(p) for p in ("/scan.ranges[0:2]", "/scan.header.stamp.nanosec",
+                                     "/scan.range_max", "/joint_states.position[1]",
+                                     "/cmd.data[0]", "/cmd.layout.dim[0].size", "/wall.data")]
+    data = read_topics(log, {p.topic for p in paths})
+    got = {p.text: s.values for p, s in zip(paths, decode_series(data, paths))}
+    want: dict[str, list] = {p.text: [] for p in paths}
+    with open(log, "rb") as f:
+        for _, ch, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                log_time_order=False):
+            if ch.topic == "/scan":
+                want["/scan.ranges[0:2]"].append(msg.ranges[0:2])
+                want["/scan.header.stamp.nanosec"].append([msg.header.stamp.nanosec])
+                want["/scan.range_max"].append([msg.range_max])
+            elif ch.topic == "/joint_states":
+                want["/joint_states.position[1]"].append([msg.position[1]])
+            elif ch.topic == "/cmd":
+                want["/cmd.data[0]"].append([msg.data[0]])
+                want["/cmd.layout.dim[0].size"].append([msg.layout.dim[0].size])
+            else:
+                want["/wall.data"].append([msg.data])
+    for key, rows in want.items():
+        np.testing.assert_array_equal(got[key], np.asarray(rows, np.float64), err_msg=key)
+
+
+def test_import_holds_each_field_on_the_step_clock_and_splits_at_the_dropped_stretch(imported):
+    folder, info = imported
+    ds = open_folder(folder)
+    roll = info["roll"]
+    train = ds.observations("train")
+    # episode 0 of the recording is train episode 0, step for step (50 Hz: one step per message)
+    n0 = int((roll.obs["episode"] == 0).sum())
+    ep0 = train.episode == 0
+    assert ep0.sum() == n0
+    np.testing.assert_array_equal(train.motor[ep0, 0], roll.obs["motor"][:n0, 0])
+    # /scan is at 25 Hz: zero-order hold repeats each reading once (float32 on the wire)
+    held = roll.obs["sensor"][:n0:2, 0].astype(np.float32).astype(np.float64).repeat(2)[:n0]
+    np.testing.assert_array_equal(train.sensor[ep0, 0], held)
+    assert (train.command[train.t == 0] == 0).all()
+    # the recording's episode 1 lost /scan for 61 steps: it makes two episodes
+    lengths = np.bincount(train.episode)
+    assert lengths[1] + lengths[2] < 1500 and lengths[1] > 600
+    np.testing.assert_array_equal(ds.truth("train").steps["wall"][ep0],
+                                  roll.truth["wall"][:n0:5].repeat(5)[:n0])
+
+
+def test_the_test_split_comes_after_the_train_split_and_hides_the_queried_steps(imported):
+    folder, _ = imported
+    ds = open_folder(folder)
+    world = ds.world
+    test, queries = ds.observations("test"), ds.queries()
+    assert world.truth_label == "wall" and world.n_contingencies == 3
+    # queries sit at the last visible step of a window; the steps they ask about are hidden
+    assert len(queries) > 0 and set(queries.target[:, 0]) == {1.0, 5.0}
+    last = np.r_[test.episode[1:] != test.episode[:-1], True]
+    assert last[queries.step].all()
+    lengths = np.bincount(test.episode)
+    assert (lengths[test.episode[queries.step]] == world.window).all()
+    # every test step is later than every train step: the recording's episodes in time order
+    # /scan is silent from step 699 to 761 of recording episode 1 (last message at 698): the
+    # steps older than gap_s = 0.3 s (15 steps) are dropped, 714 to 761
+    assert ds.manifest["splits"]["train"]["steps"] == 4 * 1500 - 48
+    assert ds.manifest["splits"]["train"]["episodes"] == 5
+    span = world.window + max(world.horizons)
+    # the clock ends at the first topic's last message: /wall's, at step 1495 of the last episode
+    assert len(test) == sum((n // span) * world.window + n % span for n in (1500, 1496))
+    # a method's observations carry no truth column
+    assert set(ds.observations("test").__dataclass_fields__) == {
+        "t", "episode", "motor", "command", "sensor", "description"}
+
+
+def test_import_is_deterministic_and_verifiable(recording, imported):
+    log, _, root = recording
+    folder, _ = imported
+    again = _import(root, log, "again")
+    for name in ("train.mcap", "test.mcap"):
+        assert (folder / name).read_bytes() == (again / name).read_bytes()
+    assert verify(folder)["content_sha256"] == verify(again)["content_sha256"]
+    spec = json.loads((folder / "spec" / "test-robot.json").read_text())
+    assert spec["world"] == "recorded" and spec["content_sha256"]["0"] == verify(folder)["content_sha256"]
+
+
+def test_the_baselines_run_on_an_imported_recording(imported):
+    from smcbench.evaluation.instance import Instance
+    from smcbench.evaluation.run import run_one
+    from smcbench.methods import MethodSpec
+    folder, _ = imported
+    inst = Instance(open_folder(folder))
+    got = {}
+    for name in ("spectral", "modularity", "@marginal", "@truth"):
+        rec = run_one(MethodSpec(name), inst, "known-k", 0)
+        assert rec["status"] == "ok", rec.get("error")
+        got[name] = rec["metrics"]
+    assert got["spectral"]["ari"] > 0.9 and got["modularity"]["ari"] > 0.8
+    assert got["spectral"]["bits_gained"] > 1.0
+    assert got["@marginal"]["bits_gained"] == 0.0
+
+
+def test_a_recording_without_truth_has_no_ari(recording):
+    from smcbench.evaluation.instance import Instance
+    from smcbench.evaluation.run import run_one
+    from smcbench.methods import MethodSpec
+    log, _, root = recording
+    folder = _import(root, log, "notruth", truth=None, n_contingencies=3, name="no-truth")
+    inst = Instance(open_folder(folder))
+    rec = run_one(MethodSpec("spectral"), inst, "known-k", 0)
+    assert rec["status"] == "ok" and rec["metrics"]["ari"] is None
+    assert rec["metrics"]["bits_gained"] > 0.5
+    assert open_folder(folder).truth("train").steps == {}
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"sensor": ["/odom.pose.x"]}, "the map names topic /odom, which the log does not have"),
+    ({"sensor": ["/scan.rangez[0]"]}, "topic /scan (sensor_msgs/LaserScan): no field 'rangez'"),
+    ({"sensor": ["/scan.header.frame_id"]}, "field 'header.frame_id' is of type string, not numeric"),
+    ({"sensor": ["/scan.header"]}, "field 'header' is a message (std_msgs/Header), not numeric"),
+    ({"sensor": ["/scan.ranges"]}, "field 'ranges' is an array of float32: select elements"),
+    ({"sensor": ["/scan.ranges[0:5]"]}, "field ranges has 3 elements in message 0, the map asks for 5"),
+    ({"sensor": ["/scan.ranges[2]"]}, "topic /scan: field ranges[2] is inf in message 0"),
+    ({"sensor": ["scan.ranges[0]"]}, "map field 'sensor[0]': message path 'scan.ranges[0]'"),
+    ({"clock": {"rate_hz": 0}}, "map field 'clock.rate_hz': must be > 0"),
+    ({"split": {"test_fraction": 1.5}}, "map field 'split.test_fraction': must be below 1"),
+    ({"colour": 1}, "map field 'map': unknown key 'colour'"),
+    ({"truth": None}, "map field 'n_contingencies': required when no truth is mapped"),
+])
+def test_a_bad_map_is_one_line_naming_the_topic_and_field(recording, changes, message):
+    log, _, root = recording
+    with pytest.raises((MapError, SourceError)) as err:
+        _import(root, log, "bad", **changes)
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_clipped_field_replaces_its_infinite_values(recording):
+    log, _, root = recording
+    folder = _import(root, log, "clipped", sensor=["/scan.ranges[0]",
+                                                   {"path": "/scan.ranges[2]", "clip": [0, 5]}])
+    sensor = open_folder(folder).observations("train").sensor
+    assert sensor.shape[1] == 2 and (sensor[:, 1] == 5).all()
+
+
+def test_a_clock_going_backwards_is_refused(tmp_path):
+    log = tmp_path / "back.mcap"
+    write_robot_log(log, n_episodes=2, steps=300, backwards=True)
+    mp = tmp_path / "map.json"
+    mp.write_text(json.dumps(robot_map()))
+    with pytest.raises(TimelineError, match=r"^topic /wall: the clock goes backwards at message 10 "):
+        import_log(log, mp, tmp_path / "out")
+
+
+def test_a_clock_topic_ticks_at_its_messages(recording):
+    log, info, root = recording
+    folder = _import(root, log, "clocked", clock={"topic": "/scan"})
+    train = open_folder(folder).observations("train")
+    n0 = int((info["roll"].obs["episode"] == 0).sum())
+    assert (train.episode == 0).sum() == (n0 + 1) // 2          # one step per /scan message
+    assert RATE_HZ * PERIOD_NS == 1_000_000_000
+
+
+def test_the_command_line_imports_and_evaluates_a_folder(recording, tmp_path, capsys):
+    from smcbench.cli import main
+    log, _, root = recording
+    mp = tmp_path / "map.json"
+    mp.write_text(json.dumps(robot_map()))
+    assert main(["import", str(log), "--map", str(mp), "--out", str(tmp_path / "ds"),
+                 "--quiet"]) == 0
+    assert main(["evaluate", "--method", "@marginal", "--dataset", str(tmp_path / "ds"),
+                 "--known-k", "--quiet", "--results", str(tmp_path / "results")]) == 0
+    assert "test-robot" in capsys.readouterr().out
+    assert main(["import", str(tmp_path / "none.mcap"), "--map", str(mp), "--out",
+                 str(tmp_path / "x")]) == 1
+    assert "none.mcap: no such log" in capsys.readouterr().err
