@@ -129,7 +129,15 @@ def cmd_import(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from .export import export_foxglove
+    from .export import export_foxglove, export_ros2
+    if args.ros2:
+        source, target = args.ros2
+        if not Path(source, "manifest.json").is_file():
+            raise CLIError(f"{source}: not a dataset folder (--ros2 exports a generated or "
+                           f"imported instance: the folder holding manifest.json)")
+        n = export_ros2(Path(source), Path(target), max_steps=args.max_steps)
+        print(f"wrote {n} ROS 2 messages (standard types, CDR) to {target}")
+        return 0
     source, target = args.foxglove
     n = export_foxglove(Path(source), Path(target), max_steps=args.max_steps)
     print(f"wrote {n} per-step messages (one per step on each of /obs and /truth) to {target}")
@@ -331,11 +339,16 @@ def _add_data_commands(sub: Any) -> None:
     s.add_argument("--quiet", action="store_true", help="no progress lines")
     s.set_defaults(func=cmd_import)
 
-    s = sub.add_parser("export", help="export a log as per-step JSON messages for Foxglove")
-    s.add_argument("--foxglove", nargs=2, metavar=("IN.mcap", "OUT.mcap"), required=True,
+    s = sub.add_parser("export", help="export a log as per-step messages for Foxglove or ROS 2")
+    g = s.add_mutually_exclusive_group(required=True)
+    g.add_argument("--foxglove", nargs=2, metavar=("IN.mcap", "OUT.mcap"),
                    help="read the log IN.mcap, write per-step JSON messages to OUT.mcap")
+    g.add_argument("--ros2", nargs=2, metavar=("DIR", "OUT.mcap"),
+                   help="write the instance folder DIR (train then test episodes) as a ROS 2 "
+                        "MCAP of standard message types (JointState, Float64MultiArray, Range "
+                        "or Image, Int32 truth), 100 steps/s, 1 s between episodes")
     s.add_argument("--max-steps", type=POSITIVE_INT, default=None,
-                   help="export only the first N steps")
+                   help="export only the first N steps (of each split, with --ros2)")
     s.set_defaults(func=cmd_export)
 
 
