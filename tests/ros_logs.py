@@ -105,3 +105,56 @@ def robot_map(**changes) -> dict:
     }
     m.update(changes)
     return m
+
+
+def write_robot_bag(path: Path, kind: str, n_episodes: int = 4, steps: int = 600,
+                    seed: int = 0) -> dict:
+    """The same recording as :func:`write_robot_log` (no dropped stretch) as a ROS 1 bag
+    (``kind="ros1"``) or a ROS 2 sqlite3 bag folder (``"rosbag2"``), written by rosbags."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC if kind == "ros1" else Stores.ROS2_HUMBLE)
+    T = store.types
+    world, roll = wall_rollout(n_episodes, steps, seed)
+    episode = roll.obs["episode"]
+    t = T0_NS + np.arange(len(episode)) * PERIOD_NS + episode * 1_000_000_000
+
+    def head(ti: int, frame: str):
+        stamp = T["builtin_interfaces/msg/Time"](sec=int(ti // 10**9), nanosec=int(ti % 10**9))
+        extra = {"seq": 0} if kind == "ros1" else {}
+        return T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame, **extra)
+
+    def serialize(msg, name: str):
+        return store.serialize_ros1(msg, name) if kind == "ros1" else store.serialize_cdr(msg, name)
+    names = ("sensor_msgs/msg/JointState", "std_msgs/msg/Float64MultiArray",
+             "sensor_msgs/msg/LaserScan", "std_msgs/msg/Int32")
+    if kind == "ros1":
+        from rosbags.rosbag1 import Writer
+        writer = Writer(path)
+    else:
+        from rosbags.rosbag2 import Writer
+        writer = Writer(path, version=9)
+    with writer as w:
+        conns = {topic: w.add_connection(topic, name, typestore=store) for topic, name in
+                 zip(("/joint_states", "/cmd", "/scan", "/wall"), names)}
+        for i in range(len(episode)):
+            ti = int(t[i])
+            msgs = {
+                "/joint_states": T[names[0]](header=head(ti, "base"), name=["theta", "other"],
+                                             position=np.array([roll.obs["motor"][i, 0], 0.5]),
+                                             velocity=np.zeros(0), effort=np.zeros(0)),
+                "/cmd": T[names[1]](layout=T["std_msgs/msg/MultiArrayLayout"](
+                    dim=[T["std_msgs/msg/MultiArrayDimension"](label="theta", size=1, stride=1)],
+                    data_offset=0), data=np.array([roll.obs["command"][i, 0]])),
+                "/scan": T[names[2]](header=head(ti, "laser"), angle_min=-0.1, angle_max=0.1,
+                                     angle_increment=0.1, time_increment=0.0, scan_time=0.04,
+                                     range_min=0.05, range_max=float(world.s_max),
+                                     ranges=np.array([roll.obs["sensor"][i, 0], 1.0, np.inf],
+                                                     np.float32),
+                                     intensities=np.zeros(0, np.float32)),
+            }
+            if i % 5 == 0:
+                msgs["/wall"] = T[names[3]](data=int(roll.truth["wall"][i]))
+            for topic, msg in msgs.items():
+                w.write(conns[topic], ti, serialize(msg, msg.__msgtype__))
+    return {"world": world, "roll": roll, "times": t}

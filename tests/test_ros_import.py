@@ -218,3 +218,24 @@ def test_the_command_line_imports_and_evaluates_a_folder(recording, tmp_path, ca
     assert main(["import", str(tmp_path / "none.mcap"), "--map", str(mp), "--out",
                  str(tmp_path / "x")]) == 1
     assert "none.mcap: no such log" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["ros1", "rosbag2"])
+def test_ros1_bags_and_ros2_sqlite_bags_import_like_mcap(tmp_path, kind):
+    pytest.importorskip("rosbags")
+    from ros_logs import write_robot_bag
+    path = tmp_path / ("robot.bag" if kind == "ros1" else "robot")
+    info = write_robot_bag(path, kind)
+    mp = tmp_path / "map.json"
+    mp.write_text(json.dumps(robot_map(sensor=["/scan.ranges[0:2]"])))
+    ds = open_folder(import_log(path, mp, tmp_path / "out"))
+    roll = info["roll"]
+    train = ds.observations("train")
+    n = int((roll.obs["episode"] < 3).sum())
+    assert len(train) == n and ds.manifest["splits"]["train"]["episodes"] == 3
+    np.testing.assert_array_equal(train.motor[:, 0], roll.obs["motor"][:n, 0])
+    np.testing.assert_array_equal(train.sensor[:, 0],
+                                  roll.obs["sensor"][:n, 0].astype(np.float32))
+    assert (train.sensor[:, 1] == 1.0).all()
+    np.testing.assert_array_equal(ds.truth("train").steps["wall"],
+                                  roll.truth["wall"][:n:5].repeat(5)[:n])

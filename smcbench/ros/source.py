@@ -140,14 +140,15 @@ def _read_rosbags(path: Path, topics: set[str], kind: str) -> dict[str, TopicDat
 
 
 def _definition(conn, kind: str) -> str:
-    """A connection's message definition text: the bag's own, else the standard ROS 2 types'."""
-    ext = getattr(conn, "msgdef", None)
-    text = getattr(ext, "data", None) if ext is not None and not isinstance(ext, str) else ext
-    if text:
-        return text
+    """A connection's ``.msg`` definition text: the bag's own, else (a bag that stores none,
+    or only IDL) the standard types' of ROS 1 Noetic or ROS 2 Humble."""
+    from rosbags.interfaces import MessageDefinitionFormat
     from rosbags.typesys import Stores, get_typestore
-    store = get_typestore(Stores.ROS2_HUMBLE)
+    msgdef = conn.msgdef
+    if msgdef.format == MessageDefinitionFormat.MSG and msgdef.data.strip():
+        return msgdef.data
+    store = get_typestore(Stores.ROS1_NOETIC if kind == "ros1" else Stores.ROS2_HUMBLE)
     if conn.msgtype not in store.types:
-        raise SourceError(f"topic {conn.topic}: the bag stores no definition of {conn.msgtype} "
-                          f"and it is no standard ROS 2 type")
-    return store.generate_msgdef(conn.msgtype)[0]
+        raise SourceError(f"topic {conn.topic}: the bag stores no .msg definition of "
+                          f"{conn.msgtype} and it is no standard ROS type")
+    return store.generate_msgdef(conn.msgtype, ros_version=1 if kind == "ros1" else 2)[0]
