@@ -90,7 +90,7 @@ def _ros2_topics(obs: dict[str, np.ndarray], truth: dict[str, np.ndarray], descr
     if sensor.shape[1] == 1:
         s = sensor[:, 0].astype(np.float64)
         msg = (FixedLayout(n).header(stamp, "sensor").scalar(1, "u1").scalar(0.0, "<f4")
-               .scalar(float(s.min(initial=0.0)), "<f4").scalar(float(s.max(initial=0.0)), "<f4")
+               .scalar(float(s.min()) if n else 0.0, "<f4").scalar(float(s.max()) if n else 0.0, "<f4")
                .scalar(s, "<f4"))
         out.append(("/range", "sensor_msgs/msg/Range", msg.messages()))
     elif sensor.dtype == np.uint8 and side * side == sensor.shape[1]:

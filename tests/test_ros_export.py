@@ -99,3 +99,43 @@ def test_export_ros2_on_the_command_line(roundtrip, tmp_path, capsys):
     assert "ROS 2 messages" in capsys.readouterr().out
     assert main(["export", "--ros2", str(tmp_path), str(tmp_path / "y.mcap")]) == 1
     assert "not a dataset folder" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(__import__("shutil").which("node") is None
+                    or not (README.parent / "tools" / "mcap-js" / "node_modules").is_dir(),
+                    reason="needs node and `npm ci --prefix tools/mcap-js` (done by .ci/run)")
+def test_every_world_exports_ros2_that_foxglove_decodes(small_instances, tmp_path):
+    """Foxglove's own libraries (@mcap/core, @foxglove/rosmsg2-serialization) open and decode
+    every message of each world's export, with the standard types by the body's form."""
+    import subprocess
+    files = {}
+    for world, folder in small_instances.items():
+        files[world] = tmp_path / f"{world}.mcap"
+        export_ros2(folder, files[world], max_steps=300)
+    tool = README.parent / "tools" / "mcap-js" / "check.mjs"
+    r = subprocess.run(["node", str(tool), "--decode-all", *map(str, files.values())],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    reports = {Path(rep["file"]).stem: rep for rep in map(json.loads, r.stdout.splitlines())}
+    sensor = {"wall": ("/range", "sensor_msgs/msg/Range"),
+              "objects": ("/sensor", "std_msgs/msg/Float64MultiArray"),
+              "retina": ("/camera/image", "sensor_msgs/msg/Image"),
+              "retina-noise": ("/camera/image", "sensor_msgs/msg/Image")}
+    for world, rep in reports.items():
+        assert rep["profile"] == "ros2"
+        types = {c["topic"]: c["schemaName"] for c in rep["channels"]}
+        topic, mtype = sensor[world]
+        assert types[topic] == mtype and types["/motor_command"] == "std_msgs/msg/Float64MultiArray"
+        assert all(c["messageEncoding"] == "cdr" and c["schemaEncoding"] == "ros2msg"
+                   for c in rep["channels"])
+        ds = open_folder(small_instances[world])
+        steps = sum(min(300, ds.manifest["splits"][s]["steps"]) for s in ("train", "test"))
+        assert int(rep["messageCounts"][topic]) == steps           # the first 300 of each split
+        obs = ds.observations("train")
+        if world.startswith("retina"):
+            fields = rep["decoded"][topic]["fields"]
+            assert fields["encoding"]["value"] == "mono8" and fields["width"]["value"] == 10
+            assert fields["data"]["first"] == obs.sensor.reshape(len(obs), -1)[0, :3].tolist()
+        else:
+            first = rep["decoded"]["/joint_states"]["fields"]["position"]["first"]
+            assert first == pytest.approx(obs.motor.reshape(len(obs), -1)[0].tolist())

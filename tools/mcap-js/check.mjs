@@ -1,6 +1,6 @@
 #!/usr/bin/env node
 // Open smcbench MCAP logs with Foxglove's TypeScript MCAP libraries and decode
-// the first message of every channel.
+// the first message of every channel (protobuf, json, and ROS 2 cdr/ros2msg).
 //
 // Usage: node check.mjs [--decode-all] [--values=N|all] FILE.mcap [FILE2.mcap ...]
 //   --decode-all  decode every message, not just the first of each channel
@@ -12,6 +12,8 @@
 
 import { open } from "node:fs/promises";
 
+import { parse as parseMessageDefinition } from "@foxglove/rosmsg";
+import { MessageReader } from "@foxglove/rosmsg2-serialization";
 import { McapIndexedReader } from "@mcap/core";
 import { FileHandleReadable } from "@mcap/nodejs";
 import { loadDecompressHandlers, protobufFromBinaryDescriptor } from "@mcap/support";
@@ -50,8 +52,25 @@ function jsonDeserializer(schema) {
   return (data) => JSON.parse(textDecoder.decode(data));
 }
 
+function cdrDeserializer(schema) {
+  // What Foxglove's parseChannel does for ROS 2 logs: the ros2msg text parsed by
+  // @foxglove/rosmsg, the CDR bytes read by @foxglove/rosmsg2-serialization.
+  if (schema == undefined || schema.encoding !== "ros2msg") {
+    throw new Error(
+      `message encoding "cdr" needs a schema with encoding "ros2msg", got ${
+        schema == undefined ? "no schema" : JSON.stringify(schema.encoding)
+      }`,
+    );
+  }
+  const definitions = parseMessageDefinition(textDecoder.decode(schema.data), { ros2: true });
+  const reader = new MessageReader(definitions);
+  return (data) => reader.readMessage(data);
+}
+
 function parseChannel(channel, schema) {
   switch (channel.messageEncoding) {
+    case "cdr":
+      return cdrDeserializer(schema);
     case "protobuf":
       return protobufDeserializer(schema);
     case "json":
