@@ -239,3 +239,55 @@ def test_ros1_bags_and_ros2_sqlite_bags_import_like_mcap(tmp_path, kind):
     assert (train.sensor[:, 1] == 1.0).all()
     np.testing.assert_array_equal(ds.truth("train").steps["wall"],
                                   roll.truth["wall"][:n:5].repeat(5)[:n])
+
+
+def _rewrite(src: Path, dst: Path, **writer_options) -> None:
+    """The same messages, schemas and channels in a file written with other writer options."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+    with open(src, "rb") as f, open(dst, "wb") as g:
+        reader = make_reader(f)
+        w = Writer(g, **writer_options)
+        w.start(profile="ros2", library="test")
+        ids: dict = {}
+        for schema, channel, msg in reader.iter_messages(log_time_order=False):
+            if channel.id not in ids:
+                sid = w.register_schema(schema.name, schema.encoding, schema.data)
+                ids[channel.id] = w.register_channel(channel.topic, channel.message_encoding, sid)
+            w.add_message(ids[channel.id], log_time=msg.log_time, publish_time=msg.publish_time,
+                          data=msg.data)
+        w.finish()
+
+
+def test_a_log_without_message_indexes_is_read_record_by_record_with_the_same_result(
+        recording, imported, tmp_path):
+    from mcap.writer import IndexType
+    log, _, root = recording
+    folder, _ = imported
+    plain = tmp_path / "plain.mcap"
+    _rewrite(log, plain, index_types=IndexType.CHUNK)          # chunk indexes, no message indexes
+    mp = tmp_path / "map.json"
+    mp.write_text(json.dumps(robot_map()))
+    a, b = open_folder(folder), open_folder(import_log(plain, mp, tmp_path / "out"))
+    for split in ("train", "test"):
+        for col in ("t", "episode", "motor", "command", "sensor"):
+            np.testing.assert_array_equal(getattr(a.observations(split), col),
+                                          getattr(b.observations(split), col))
+    np.testing.assert_array_equal(a.answers(), b.answers())
+
+
+def test_a_corrupted_chunk_is_a_one_line_error_naming_the_log(recording, tmp_path):
+    from mcap.reader import make_reader
+    log, _, _ = recording
+    with open(log, "rb") as f:
+        index = sorted(make_reader(f).get_summary().chunk_indexes,
+                       key=lambda c: c.chunk_start_offset)[1]
+    data = bytearray(log.read_bytes())
+    data[index.chunk_start_offset + index.chunk_length - 100] ^= 0xFF
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    mp = tmp_path / "map.json"
+    mp.write_text(json.dumps(robot_map()))
+    with pytest.raises(SourceError) as err:
+        import_log(bad, mp, tmp_path / "out")
+    assert str(err.value).startswith(f"{bad}: cannot read the messages (") and "\n" not in str(err.value)

@@ -69,13 +69,19 @@ class Node:
 class Payloads:
     """Messages of one topic as one buffer: message ``i`` is ``buf[start[i]:start[i]+length[i]]``."""
 
-    def __init__(self, chunks: list[bytes]) -> None:
+    def __init__(self, buf: np.ndarray, length: np.ndarray) -> None:
+        self.buf = np.asarray(buf, np.uint8)
+        self.length = np.asarray(length, np.int64)
+        self.start = np.concatenate([[0], np.cumsum(self.length)[:-1]]).astype(np.int64) \
+            if len(self.length) else np.zeros(0, np.int64)
+        self.uniform = bool(len(self.length)) and bool((self.length == self.length[0]).all())
+        assert int(self.length.sum()) == len(self.buf)
+
+    @classmethod
+    def join(cls, chunks: list[bytes]) -> "Payloads":
+        """Payloads from one bytes object per message."""
         length = np.fromiter((len(c) for c in chunks), np.int64, len(chunks))
-        self.buf = np.frombuffer(b"".join(chunks), np.uint8)
-        self.length = length
-        self.start = np.concatenate([[0], np.cumsum(length)[:-1]]).astype(np.int64) \
-            if len(chunks) else np.zeros(0, np.int64)
-        self.uniform = bool(len(length)) and bool((length == length[0]).all())
+        return cls(np.frombuffer(b"".join(chunks), np.uint8), length)
 
     def __len__(self) -> int:
         return len(self.length)

@@ -8,12 +8,14 @@ log holds them (so that a clock going backwards is seen, not sorted away).
 """
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .cdr import Payloads
+from .mcapraw import read_channels
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 ROS1_MAGIC = b"#ROSBAG V2.0"
@@ -97,9 +99,17 @@ def _read_mcap(path: Path, topics: set[str]) -> dict[str, TopicData]:
                                   f"encoding {ch.message_encoding!r}, schema encoding "
                                   f"{getattr(schema, 'encoding', None)!r}; expected cdr/ros2msg)")
             info[topic] = (schema.name, schema.data.decode())
+        try:
+            fast = read_channels(f, summary, {present[t].id: t for t in sorted(topics)})
+        except (ValueError, EOFError, IndexError, struct.error) as exc:
+            raise SourceError(f"{path}: cannot read the messages ({exc})") from None
+        if fast is not None:
+            return {t: TopicData(t, info[t][0], info[t][1], "cdr", fast[t][0],
+                                 Payloads(fast[t][1], fast[t][2])) for t in sorted(topics)}
         chunks: dict[str, list[bytes]] = {t: [] for t in topics}
         times: dict[str, list[int]] = {t: [] for t in topics}
         try:
+            # not fully indexed: the mcap library's reader, record by record
             # log order (not log-time order): a clock that goes backwards must be seen
             for _, channel, message in reader.iter_messages(topics=sorted(topics),
                                                             log_time_order=False):
@@ -108,7 +118,7 @@ def _read_mcap(path: Path, topics: set[str]) -> dict[str, TopicData]:
         except (McapError, ValueError, EOFError) as exc:
             raise SourceError(f"{path}: cannot read the messages ({exc})") from None
     return {t: TopicData(t, info[t][0], info[t][1], "cdr", np.asarray(times[t], np.int64),
-                         Payloads(chunks[t])) for t in sorted(topics)}
+                         Payloads.join(chunks[t])) for t in sorted(topics)}
 
 
 def _read_rosbags(path: Path, topics: set[str], kind: str) -> dict[str, TopicData]:
@@ -136,7 +146,7 @@ def _read_rosbags(path: Path, topics: set[str], kind: str) -> dict[str, TopicDat
         raise SourceError(f"{path}: cannot read the bag ({type(exc).__name__}: {exc})") from None
     flavor = "ros1" if kind == "ros1" else "cdr"
     return {t: TopicData(t, info[t][0], info[t][1], flavor, np.asarray(times[t], np.int64),
-                         Payloads(chunks[t])) for t in sorted(topics)}
+                         Payloads.join(chunks[t])) for t in sorted(topics)}
 
 
 def _definition(conn, kind: str) -> str:
