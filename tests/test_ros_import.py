@@ -291,3 +291,37 @@ def test_a_corrupted_chunk_is_a_one_line_error_naming_the_log(recording, tmp_pat
     with pytest.raises(SourceError) as err:
         import_log(bad, mp, tmp_path / "out")
     assert str(err.value).startswith(f"{bad}: cannot read the messages (") and "\n" not in str(err.value)
+
+
+def test_a_method_cannot_read_the_imported_folder(imported):
+    """The dataset folder (its truth channels included) is hidden from the method's process."""
+    from smcbench.evaluation.instance import Instance
+    from smcbench.evaluation.run import run_one
+    from smcbench.methods import MethodSpec
+    folder, _ = imported
+    reader = Path(__file__).parent / "hostile" / "methods_reader.py"
+    rec = run_one(MethodSpec(f"{reader}:KeyReader", {"path": str(folder / "train.mcap")}),
+                  Instance(open_folder(folder)), "known-k", 0)
+    assert rec["status"] == "ok", rec.get("error")
+    assert rec["summary"]["key_read"] is False
+
+
+def test_the_leaderboard_lists_a_recording_in_its_own_section(imported, tmp_path, monkeypatch):
+    from smcbench.evaluation.instance import Instance
+    from smcbench.evaluation.run import run_one
+    from smcbench.leaderboard import RECORDED_TITLE, load_records, render
+    from smcbench.methods import MethodSpec
+    from smcbench.records import write_record
+    from smcbench.spec import SPEC_PATH_ENV
+    folder, _ = imported
+    monkeypatch.setenv(SPEC_PATH_ENV, str(folder / "spec"))
+    inst = Instance(open_folder(folder))
+    for name in ("@marginal", "@truth"):
+        for seed in (0, 1):
+            write_record(tmp_path, run_one(MethodSpec(name), inst, "known-k", seed))
+    text = render([rec for _, rec in load_records(tmp_path)])
+    section = text.split(RECORDED_TITLE, 1)[1]
+    assert "### test-robot — known-k" in section and "@truth" in section
+    assert "| ref | *@truth* (reference) | " in section          # headline: bits gained, ARI beside
+    head = text.split(RECORDED_TITLE, 1)[0]
+    assert "test-robot" not in head                                # not in the headline table
