@@ -96,14 +96,14 @@ def main() -> None:
         factory = DecoderFactory()
         decoders = {}
 
-        def decode():
-            for schema, channel, data in raw:
+        def decode(messages):
+            for schema, channel, data in messages:
                 dec = decoders.get(schema.id)
                 if dec is None:
                     dec = decoders[schema.id] = factory.decoder_for("cdr", schema)
                 dec(data)
-        _, w_dec, c_dec = timed(decode)
-        del raw
+        _, w_dec, c_dec = timed(lambda: decode(raw))
+        raw.clear()
         mp = Path(tmp) / "map.json"
         mp.write_text(json.dumps({
             "name": "bench", "clock": {"rate_hz": RATE_HZ},
