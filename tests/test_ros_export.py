@@ -18,7 +18,7 @@ from smcbench.ros import import_log  # noqa: E402
 from smcbench.spec import resolve  # noqa: E402
 
 README = Path(__file__).resolve().parents[1] / "README.md"
-SHRUNK = {"train_steps": 24000, "test_steps": 8000, "episode_steps": 4000, "n_queries": 2000,
+SHRUNK = {"train_steps": 24000, "test_steps": 12000, "episode_steps": 4000, "n_queries": 2000,
           "n_walls": 5, "p_env": 0.002}
 
 

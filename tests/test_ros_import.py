@@ -325,3 +325,34 @@ def test_the_leaderboard_lists_a_recording_in_its_own_section(imported, tmp_path
     assert "| ref | *@truth* (reference) | " in section          # headline: bits gained, ARI beside
     head = text.split(RECORDED_TITLE, 1)[0]
     assert "test-robot" not in head                                # not in the headline table
+
+
+def test_an_episode_topic_cuts_episodes_where_its_field_changes(recording):
+    log, _, root = recording
+    folder = _import(root, log, "by-wall", episodes={"topic": "/wall.data", "gap_s": 0.3,
+                                                     "min_steps": 20})
+    ds = open_folder(folder)
+    for split in ("train", "test"):
+        ep, wall = ds.observations(split).episode, ds.truth(split).steps["wall"]
+        first = np.r_[True, ep[1:] != ep[:-1]]
+        # one wall per episode (test windows are cut further, never across a wall change)
+        assert (wall[~first] == wall[np.nonzero(~first)[0] - 1]).all()
+    assert ds.manifest["splits"]["train"]["episodes"] > 5
+
+
+def test_truth_bins_merge_values_into_cells(recording):
+    log, _, root = recording
+    folder = _import(root, log, "binned", truth={"name": "far", "paths": ["/wall.data"],
+                                                  "bins": [[1.5]]})
+    ds = open_folder(folder)
+    assert ds.world.n_contingencies == 2 and ds.world.truth_label == "far"
+    plain = open_folder(_import(root, log, "plain"))
+    np.testing.assert_array_equal(ds.truth("train").steps["far"],
+                                  (plain.truth("train").steps["wall"] >= 2).astype(np.int64))
+
+
+def test_a_window_longer_than_every_test_episode_is_refused(recording):
+    log, _, root = recording
+    with pytest.raises(MapError, match=r"^map field 'prediction.window': no test episode is as "
+                                       r"long as window \+ max\(horizons\) = 2010 steps"):
+        _import(root, log, "long", prediction={"window": 2000, "horizons": [1, 10]})

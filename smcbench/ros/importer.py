@@ -189,6 +189,10 @@ def import_log(log: str | Path, map_file: str | Path | ImportMap, out: str | Pat
     log_hash = file_sha256(log) if log.is_file() else _folder_sha256(log)
     draft = Recorded.from_params({**params, "log_sha256": log_hash, "map_sha256": m.sha256})
     qs = draft.held_out(test, codebook)
+    if len(qs.answers["outcome"]) == 0:
+        raise MapError(f"map field 'prediction.window': no test episode is as long as window + "
+                       f"max(horizons) = {draft.window + max(draft.horizons)} steps, so no "
+                       f"query can be asked (shorten them, or raise split.test_fraction)")
     world = Recorded.from_params({**draft.params(), "train_steps": train.n_steps,
                                   "test_steps": qs.probe.n_steps})
     spec = DatasetSpec(name=m.name, version=m.version, world=world.name, params=world.params(),

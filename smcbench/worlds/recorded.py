@@ -30,8 +30,8 @@ CODEBOOK = "codebook"
 def sensor_outcome(sensor: np.ndarray, codebook: np.ndarray) -> np.ndarray:
     """Index of each reading's nearest codeword, each sensor dimension scaled by the codebook's
     spread along it (so that dimensions in different units weigh alike)."""
-    x = np.asarray(sensor, np.float64).reshape(len(sensor), -1)
     c = np.asarray(codebook, np.float64).reshape(len(codebook), -1)
+    x = np.asarray(sensor, np.float64).reshape(len(sensor), c.shape[1])
     scale = c.std(axis=0)
     scale[scale == 0] = 1.0
     x, c = x / scale, c / scale
