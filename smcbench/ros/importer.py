@@ -196,7 +196,8 @@ def import_log(log: str | Path, map_file: str | Path | ImportMap, out: str | Pat
     world = Recorded.from_params({**draft.params(), "train_steps": train.n_steps,
                                   "test_steps": qs.probe.n_steps})
     spec = DatasetSpec(name=m.name, version=m.version, world=world.name, params=world.params(),
-                       description=m.description or f"recorded: {log.name}",
+                       description=m.description or f"imported from a recorded log "
+                                                    f"(SHA-256 {log_hash[:16]})",
                        evaluation=dict(EVALUATION_DEFAULTS))
 
     def fill(sink) -> None:
