@@ -103,7 +103,8 @@ def evaluate(method: str | MethodSpec,
     specs = [d if isinstance(d, DatasetSpec) else folder_spec(f) if f is not None
              else resolve(d, overrides) for d, f in zip(items, folders)]
     if private_seed and any(folders):
-        raise ValueError("--private-seed draws a fresh instance: a dataset folder has only its own")
+        raise SpecError("--private-seed draws a fresh instance: a dataset folder holds only "
+                        "its own")
     for t in tracks:
         if t not in TRACKS:
             raise ValueError(f"unknown track {t!r} (known: {', '.join(TRACKS)})")
@@ -203,9 +204,9 @@ def _evaluate_on(pool, mspec: MethodSpec, code: str, specs: list[DatasetSpec], s
 
 
 def folder_spec(folder: Path) -> DatasetSpec:
-    """The spec of a dataset folder (its manifest's), its content hash pinned as the folder's:
-    a run on it is of exactly these bytes.  Every run seed is then a method seed on the one
-    instance the folder holds."""
+    """The spec of a dataset folder, as its manifest records it.  Each run's task then carries
+    the folder and its content hash (checked where the run lands), and every run seed is a
+    method seed on the one instance the folder holds."""
     from .storage import read_manifest
     manifest = read_manifest(folder)
     return DatasetSpec.from_json(manifest["spec"], {})
