@@ -356,3 +356,33 @@ def test_a_window_longer_than_every_test_episode_is_refused(recording):
     with pytest.raises(MapError, match=r"^map field 'prediction.window': no test episode is as "
                                        r"long as window \+ max\(horizons\) = 2010 steps"):
         _import(root, log, "long", prediction={"window": 2000, "horizons": [1, 10]})
+
+
+def test_held_out_transitions_hide_every_asked_step_and_keep_the_rest():
+    """Episodes of 130 and 45 steps, windows of 50 visible + 10 hidden: two whole windows in
+    the first episode (queries at steps 49 and 109), its last 10 steps and all of the second
+    kept without queries; each answer is the codeword of the hidden step h later."""
+    from smcbench.worlds.base import Rollout
+    from smcbench.worlds.recorded import Recorded, sensor_outcome
+    world = Recorded(window=50, horizons=(1, 10), outcome_bins=4)
+    n = 175
+    sensor = np.arange(n, dtype=np.float64)[:, None]
+    roll = Rollout(obs={"t": np.r_[np.arange(130), np.arange(45)],
+                        "episode": np.r_[np.zeros(130, np.int64), np.ones(45, np.int64)],
+                        "motor": sensor / 10, "command": np.ones((n, 1)), "sensor": sensor},
+                   truth={"label": np.arange(n) % 3})
+    codebook = np.array([[0.0], [50.0], [100.0], [150.0]])
+    qs = world.held_out(roll, codebook)
+    kept = np.r_[0:50, 60:110, 120:130, 130:175]
+    np.testing.assert_array_equal(qs.probe.obs["sensor"][:, 0], kept)
+    np.testing.assert_array_equal(qs.probe.truth["label"], kept % 3)
+    np.testing.assert_array_equal(np.bincount(qs.probe.obs["episode"]), [50, 50, 10, 45])
+    src = np.repeat([49, 109], 2)
+    dst = src + np.tile([1, 10], 2)
+    np.testing.assert_array_equal(kept[qs.inputs["step"]], src)
+    np.testing.assert_array_equal(qs.inputs["target"][:, 0], np.tile([1, 10], 2))
+    np.testing.assert_array_equal(qs.inputs["target"][:, 1], dst / 10)       # motor there
+    np.testing.assert_array_equal(qs.inputs["target"][:, 2], dst - src)      # summed command
+    np.testing.assert_array_equal(qs.answers["outcome"], sensor_outcome(sensor[dst], codebook))
+    assert not set(dst) & set(kept)                       # no answer is in the observations
+    assert (qs.probe.obs["command"][qs.probe.obs["t"] == 0] == 0).all()
