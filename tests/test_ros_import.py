@@ -293,15 +293,21 @@ def test_a_corrupted_chunk_is_a_one_line_error_naming_the_log(recording, tmp_pat
     assert str(err.value).startswith(f"{bad}: cannot read the messages (") and "\n" not in str(err.value)
 
 
-def test_a_method_cannot_read_the_imported_folder(imported):
-    """The dataset folder (its truth channels included) is hidden from the method's process."""
+@pytest.mark.parametrize("target", ["folder", "recording"])
+def test_a_method_cannot_read_the_imported_folder_nor_the_recording(recording, imported, target):
+    """Neither the dataset folder (its truth channels) nor the recording (its truth topic)
+    exists in the method's process."""
+    from smcbench.evaluation.confinement import probe
     from smcbench.evaluation.instance import Instance
     from smcbench.evaluation.run import run_one
     from smcbench.methods import MethodSpec
+    if probe():
+        pytest.skip(f"full confinement unavailable here: {probe()[0]}")
     folder, _ = imported
+    path = folder / "train.mcap" if target == "folder" else recording[0]
     reader = Path(__file__).parent / "hostile" / "methods_reader.py"
-    rec = run_one(MethodSpec(f"{reader}:KeyReader", {"path": str(folder / "train.mcap")}),
-                  Instance(open_folder(folder)), "known-k", 0)
+    rec = run_one(MethodSpec(f"{reader}:KeyReader", {"path": str(path)}),
+                  Instance(open_folder(folder)), "known-k", 0, require_full=True)
     assert rec["status"] == "ok", rec.get("error")
     assert rec["summary"]["key_read"] is False
 
