@@ -15,9 +15,11 @@ from typing import Any
 
 #: public name -> the submodule that defines it
 _LAZY = {"Dataset": "dataset", "load": "dataset", "resolve": "spec", "Observations": "observations",
-         "Queries": "observations", "Truth": "observations", "__version__": "versions"}
+         "Queries": "observations", "Truth": "observations", "__version__": "versions",
+         "import_log": "ros"}
 
-__all__ = ["Dataset", "Observations", "Queries", "Truth", "load", "resolve", "__version__"]
+__all__ = ["Dataset", "Observations", "Queries", "Truth", "import_log", "load", "resolve",
+           "__version__"]
 
 
 def __getattr__(name: str) -> Any:

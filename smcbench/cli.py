@@ -66,7 +66,8 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     from .methods import MethodError
     from .records import RecordError
     from .spec import SpecError
-    return (CLIError, SpecError, MethodError, ConfinementError, RecordError, LeaderboardError,
+    from .ros.errors import IMPORT_ERRORS
+    return (CLIError, SpecError, MethodError, *IMPORT_ERRORS, ConfinementError, RecordError, LeaderboardError,
             LogError, VerifyError, FileNotFoundError, PermissionError, IsADirectoryError)
 
 
@@ -118,8 +119,25 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_import(args: argparse.Namespace) -> int:
+    from .ros import import_log
+    folder = import_log(Path(args.log), Path(args.map), Path(args.out))
+    print(folder)
+    if args.summary:
+        print(instance_summary(folder), file=sys.stderr)
+    return 0
+
+
 def cmd_export(args: argparse.Namespace) -> int:
-    from .export import export_foxglove
+    from .export import export_foxglove, export_ros2
+    if args.ros2:
+        source, target = args.ros2
+        if not Path(source, "manifest.json").is_file():
+            raise CLIError(f"{source}: not a dataset folder (--ros2 exports a generated or "
+                           f"imported instance: the folder holding manifest.json)")
+        n = export_ros2(Path(source), Path(target), max_steps=args.max_steps)
+        print(f"wrote {n} ROS 2 messages (standard types, CDR) to {target}")
+        return 0
     source, target = args.foxglove
     n = export_foxglove(Path(source), Path(target), max_steps=args.max_steps)
     print(f"wrote {n} per-step messages (one per step on each of /obs and /truth) to {target}")
@@ -332,11 +350,32 @@ def _add_data_commands(sub: Any) -> None:
     s.add_argument("--json", action="store_true", help="print the description as JSON")
     s.set_defaults(func=cmd_info)
 
-    s = sub.add_parser("export", help="export a log as per-step JSON messages for Foxglove")
-    s.add_argument("--foxglove", nargs=2, metavar=("IN.mcap", "OUT.mcap"), required=True,
+    s = sub.add_parser("import", help="import a recorded ROS log (MCAP, ROS 1 bag, ROS 2 bag "
+                       "folder) as a dataset", description="Read the topics an import map "
+                       "names from a recorded robot log, resample them onto one step clock "
+                       "(zero-order hold), cut episodes and a time-ordered train/test split, "
+                       "and write a dataset folder of the 'recorded' world (train/test MCAP, "
+                       "manifest, spec/NAME.json). Evaluate it with `smcbench evaluate "
+                       "--dataset DIR`. The map format is in the README, section 'Your own robot'.")
+    s.add_argument("log", help="a ROS 2 .mcap file, a ROS 1 .bag, or a ROS 2 bag folder "
+                   "(the last two need: pip install 'smcbench[ros]')")
+    s.add_argument("--map", required=True, metavar="MAP.json",
+                   help="the import map: which message fields are motor, command, sensor, truth")
+    s.add_argument("--out", required=True, metavar="DIR", help="the dataset folder to write")
+    s.add_argument("--summary", action="store_true", help="print the instance's summary")
+    s.add_argument("--quiet", action="store_true", help="no progress lines")
+    s.set_defaults(func=cmd_import)
+
+    s = sub.add_parser("export", help="export a log as per-step messages for Foxglove or ROS 2")
+    g = s.add_mutually_exclusive_group(required=True)
+    g.add_argument("--foxglove", nargs=2, metavar=("IN.mcap", "OUT.mcap"),
                    help="read the log IN.mcap, write per-step JSON messages to OUT.mcap")
+    g.add_argument("--ros2", nargs=2, metavar=("DIR", "OUT.mcap"),
+                   help="write the instance folder DIR (train then test episodes) as a ROS 2 "
+                        "MCAP of standard message types (JointState, Float64MultiArray, Range "
+                        "or Image, Int32 truth), 100 steps/s, 1 s between episodes")
     s.add_argument("--max-steps", type=POSITIVE_INT, default=None,
-                   help="export only the first N steps")
+                   help="export only the first N steps (of each split, with --ros2)")
     s.set_defaults(func=cmd_export)
 
 
@@ -423,7 +462,9 @@ def _add_evaluation_commands(sub: Any) -> None:
                         "@shortcut-lookup, @shortcut-description, @shortcut-sensor, "
                         "@shortcut-time, @shortcut-static-best (the best static candidate on the "
                         "test truth: an envelope, not a method), and @bound-single-reading")
-    s.add_argument("--dataset", required=True, metavar="NAME", help="standard dataset name or 'all'")
+    s.add_argument("--dataset", required=True, metavar="NAME",
+                   help="standard dataset name, 'all', or a dataset folder (an imported "
+                        "recording: every seed is then a method seed on its one instance)")
     s.add_argument("--seeds", default="0", help="instance seeds, e.g. 0-4 or 0,3 (default 0)")
     g = s.add_mutually_exclusive_group()
     g.add_argument("--known-k", action="store_true", help="only the known-k track")

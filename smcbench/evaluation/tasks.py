@@ -21,7 +21,7 @@ from typing import Any, Sequence
 
 from ..dataset import in_memory, open_folder
 from ..generate import generate_here
-from ..storage import instance_dir, read_manifest
+from ..storage import instance_dir, read_manifest, verify
 from ..methods import MethodError, MethodSpec, locate, scorer_hash
 from ..records import seal
 from ..spec import DatasetSpec, SpecError
@@ -41,22 +41,27 @@ def _spec_json(spec: DatasetSpec) -> dict[str, Any]:
     return json.loads(json.dumps(spec.to_json(), sort_keys=True))
 
 
-def instance_task(spec: DatasetSpec, seed: int) -> dict[str, Any]:
-    """What a worker needs to generate (or find) one instance: the spec and the seed."""
-    return {"spec": _spec_json(spec), "pinned": dict(spec.content_sha256), "seed": int(seed)}
+def instance_task(spec: DatasetSpec, seed: int, folder: str | None = None) -> dict[str, Any]:
+    """What a worker needs to generate (or find) one instance: the spec and the seed, or the
+    folder that holds it (a dataset that cannot be generated, such as an imported recording;
+    it must be at the same path on every worker)."""
+    out = {"spec": _spec_json(spec), "pinned": dict(spec.content_sha256), "seed": int(seed)}
+    if folder is not None:
+        out["folder"] = str(folder)
+    return out
 
 
 def run_description(method: MethodSpec, spec: DatasetSpec, seed: int, tracks: Sequence[str], *,
                     code_sha256: str | None, content_sha256: str | None, command: str = "",
                     limits: dict | None = None, private: bool = False,
-                    hide: Sequence[str] = ()) -> dict[str, Any]:
+                    hide: Sequence[str] = (), folder: str | None = None) -> dict[str, Any]:
     """The runs of one method on one instance, in ``tracks``, as plain data.
 
     ``private``: the worker draws fresh instance and test seeds itself (they never exist in
     the submitting process), simulates the instance in memory, and runs every track on it under
     full confinement.  ``hide``: more paths the method must not see (a signing key file).
     """
-    return {**instance_task(spec, seed),
+    return {**instance_task(spec, seed, folder),
             "method": {"name": method.name, "params": dict(method.params)}, "tracks": list(tracks),
             "code_sha256": code_sha256, "content_sha256": content_sha256, "command": command,
             "limits": dict(limits or {}), "private": bool(private), "hide": [str(p) for p in hide]}
@@ -79,7 +84,7 @@ def prepare_instance(task: dict[str, Any]) -> dict[str, Any]:
     (:func:`smcbench.states.precompute_states`); return its content hash."""
     spec = spec_from_task(task)
     t0 = time.perf_counter()
-    folder = generate_here(spec, task["seed"])
+    folder = Path(task["folder"]) if task.get("folder") else generate_here(spec, task["seed"])
     t1 = time.perf_counter()
     ds = open_folder(folder)
     precompute_states(ds.observations("train"), int(task["seed"]),
@@ -102,11 +107,14 @@ def _stamp(folder: Path) -> tuple[int, int, int, int]:
     return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
 
 
-def _instance(spec: DatasetSpec, seed: int) -> Instance:
+def _instance(spec: DatasetSpec, seed: int, folder: str | None = None) -> Instance:
     """The instance of ``(spec, seed)``, generated or found and deeply checked
     (:func:`smcbench.generate.generate_here`) when first opened; a consecutive task on the same
-    folder, with the same manifest file, gets the same loaded (and checked) instance back."""
-    folder = instance_dir(spec, seed)
+    folder, with the same manifest file, gets the same loaded (and checked) instance back.
+    ``folder``: an instance that cannot be generated (an imported recording), deeply verified
+    (:func:`smcbench.storage.verify`) where it is."""
+    given = Path(folder) if folder else None
+    folder = given if given is not None else instance_dir(spec, seed)
     me = threading.get_ident()
     with _held_lock:
         held = _held.pop(me, None)              # let the previous instance go first
@@ -118,7 +126,10 @@ def _instance(spec: DatasetSpec, seed: int) -> Instance:
         inst = held[2]
     else:
         del held
-        folder = generate_here(spec, seed)
+        if given is not None:
+            verify(given)
+        else:
+            folder = generate_here(spec, seed)
         inst = Instance(open_folder(folder))
     with _held_lock:
         _held[me] = (str(folder), _stamp(folder), inst)
@@ -172,7 +183,7 @@ def run_task(task: dict[str, Any]) -> list[dict[str, Any]]:
                                   observable_only=True))
     else:
         t0 = time.perf_counter()
-        inst = _instance(spec, seed)
+        inst = _instance(spec, seed, task.get("folder"))
         inst.train, inst.test, inst.queries              # read now: the profile's loading stage
         load_s = time.perf_counter() - t0
         expected = task.get("content_sha256")
