@@ -240,9 +240,12 @@ def _package_dir() -> Path:
 
 
 #: subpackages that are not smcbench's scoring code: the methods (hashed as methods), the spec
-#: files and keys (data); a plain install copies baselines/ and datasets/ into the package, an
-#: editable one does not, and the scorer hash must be the same for both
-NOT_SCORER_PACKAGES = ("baselines", "specs", "keys")
+#: files and keys (data), and the importer of recorded logs (``ros``: what it makes is a
+#: dataset, whose content hash every record carries, so a change to it that changes the data
+#: makes the records stale by content, and one that does not leaves their scores standing); a
+#: plain install copies baselines/ and datasets/ into the package, an editable one does not,
+#: and the scorer hash must be the same for both
+NOT_SCORER_PACKAGES = ("baselines", "specs", "keys", "ros")
 
 
 def scorer_files() -> list[Path]:
