@@ -7,7 +7,7 @@ candidate on the test truth, whose record also carries the highest bits gained o
 candidate, ``bits_gained.best`` in its summary) stays at least :data:`HEADLINE_MARGIN` below the best method
 of the table that uses the sensorimotor structure (a baseline or a submission, never a
 reference row) in the dataset's headline metric, and gains at least :data:`BITS_MARGIN` bits
-per query less than it in prediction.  On a ``challenge`` dataset, where that method is meant to
+per query less than it in prediction, and never more bits than ``@truth``.  On a ``challenge`` dataset, where that method is meant to
 fail, the margins are measured against the dataset's upper-bound rows instead:
 ``@bound-single-reading`` (else ``@truth``) for the headline, ``@simulator`` (else ``@truth``)
 for bits.  A ``paper`` dataset keeps the paper's exact settings and is never certified.
@@ -54,6 +54,15 @@ class SeedCheck:
     shortcut: Best
     method_bits: Best
     shortcut_bits: Best
+    #: ``@truth``'s bits on this seed: no shortcut may gain more than the truth's own labels
+    truth_bits: Best = Best(None, None)
+
+    @property
+    def above_truth(self) -> bool:
+        """Whether the best shortcut gains more bits than ``@truth`` (then bits would reward
+        something other than the contingencies, whatever the margins say)."""
+        return (self.truth_bits.value is not None and self.shortcut_bits.value is not None
+                and self.shortcut_bits.value > self.truth_bits.value + 1e-12)
 
     @property
     def headline_margin(self) -> float | None:
@@ -74,7 +83,7 @@ class SeedCheck:
     @property
     def passed(self) -> bool:
         return (self.complete and self.headline_margin >= HEADLINE_MARGIN - 1e-12
-                and self.bits_margin >= BITS_MARGIN - 1e-12)
+                and self.bits_margin >= BITS_MARGIN - 1e-12 and not self.above_truth)
 
     @property
     def beaten_by(self) -> list[str]:
@@ -82,7 +91,8 @@ class SeedCheck:
         out = []
         if self.headline_margin is not None and self.headline_margin < HEADLINE_MARGIN - 1e-12:
             out.append(self.shortcut.label)
-        if self.bits_margin is not None and self.bits_margin < BITS_MARGIN - 1e-12:
+        if (self.bits_margin is not None and self.bits_margin < BITS_MARGIN - 1e-12) \
+                or self.above_truth:
             out.append(self.shortcut_bits.label)
         return list(dict.fromkeys(s for s in out if s))
 
@@ -186,7 +196,8 @@ def certify(name: str, role: str, headline: str, track: str, records: Iterable[A
             methods = [r for r in rs if not r.method.reference]
             side, side_bits = _best(methods, headline), _best(methods, "bits_gained")
         checks.append(SeedCheck(seed, side, _best_shortcut(cuts, headline), side_bits,
-                                _best_shortcut(cuts, "bits_gained")))
+                                _best_shortcut(cuts, "bits_gained"),
+                                _bound(rs, ("@truth",), "bits_gained")))
     if not checks or not all(c.complete for c in checks):
         status = INCOMPLETE
     else:
@@ -244,7 +255,11 @@ def certification_lines(certs: Mapping[str, Certificate],
     failing = [c for c in certs.values() if c.status == UNCERTIFIED]
     if failing:
         lines += ["", "Uncertified: " + "; ".join(
-            f"{escape(c.dataset)} (beaten by {escape(', '.join(c.beaten_by))})" for c in failing) + "."]
+            f"{escape(c.dataset)} (beaten by {escape(', '.join(c.beaten_by))}"
+            + (f"; a shortcut gains more bits than `@truth` on seed(s) "
+               f"{', '.join(str(x.seed) for x in c.seeds if x.above_truth)}"
+               if any(x.above_truth for x in c.seeds) else "") + ")"
+            for c in failing) + "."]
     return lines
 
 
@@ -257,8 +272,9 @@ CERTIFICATION_TEXT = (
     f"(a baseline or a submission) in the headline metric, and gains at least {BITS_MARGIN} "
     f"bits per query less than it; on a challenge dataset the margins are measured against its "
     f"upper-bound rows (`@bound-single-reading`, else `@truth`, for the headline; `@simulator`, "
-    f"else `@truth`, for bits). Paper datasets keep the paper's exact settings and are not "
-    f"certified. Track: the headline table's.")
+    f"else `@truth`, for bits); on any dataset no shortcut may gain more bits than `@truth` "
+    f"(else bits reward something other than the contingencies). Paper datasets keep the "
+    f"paper's exact settings and are not certified. Track: the headline table's.")
 
 
 def certificates_from_results(results: Path, track_of: Mapping[str, str]) -> dict[str, Certificate]:

@@ -159,6 +159,21 @@ def test_a_challenge_is_measured_against_its_bound_row():
     assert certify("c", "challenge", "ari", "known-k", close).status == UNCERTIFIED
 
 
+def test_a_shortcut_that_gains_more_bits_than_the_truth_fails_certification():
+    """Margins against @simulator may pass on a challenge while a labelling without any
+    contingency predicts better than the truth's own labels: then bits do not measure the
+    contingencies, and the dataset is not certified (named, with the seed)."""
+    recs = [_rec("c", "spectral", 0, 0.3, 1.0), _rec("c", "@shortcut-static", 0, 0.1, 1.1),
+            _rec("c", "@bound-single-reading", 0, 0.75, 0.2), _rec("c", "@simulator", 0, 0.0, 6.0),
+            _rec("c", "@truth", 0, 1.0, 0.4)]
+    c = certify("c", "challenge", "ari", "known-k", recs)
+    assert c.seeds[0].bits_margin > 0.5 and c.seeds[0].headline_margin > 0.3
+    assert c.status == UNCERTIFIED and c.beaten_by == ["@shortcut-static"]
+    assert "more bits than `@truth` on seed(s) 0" in "\n".join(certification_lines({"c": c}))
+    below = recs[:1] + [_rec("c", "@shortcut-static", 0, 0.1, 0.3)] + recs[2:]
+    assert certify("c", "challenge", "ari", "known-k", below).status == CERTIFIED
+
+
 def test_paper_datasets_are_never_certified():
     recs = [_rec("p", "spectral", 0, 0.99, 5.0), _rec("p", "@shortcut-time", 0, 0.0, -1.0)]
     assert certify("p", "paper", "ari", "known-k", recs).status == PAPER
