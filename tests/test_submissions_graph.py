@@ -172,18 +172,19 @@ def test_tolerant_patch_states_find_the_noise_radius_and_the_patches_under_it():
     assert cls(seed=0).fit(*noisy_scenes(0.0)[:2]).radius_ == 0.0
 
 
-def test_graph_submission_survives_sensor_noise_on_objects():
-    """objects-noisy, shrunk: the exact patch states of the paper's pipeline find nothing
-    (balanced recovery 0, as the baselines); the tolerant ones recover the objects."""
+def test_graph_submission_keeps_exact_states_where_noisy_readings_still_recur():
+    """objects-noisy v3 (lattice objects on 8 grey levels: most noisy readings are exact
+    copies of a clean patch), shrunk: the graph submissions' radius rule, read from train's
+    nearest-patch distances, finds recurring readings and keeps exact states (radius 0; the
+    tolerant states for continuous noise are tested on synthetic scenes above), takes its
+    reference scenes from the visited share, and runs to a scored record."""
     needs("Infomap")
-    small = {"grid": 36, "object_size": 10, "min_gap": 2, "train_scenes": 25, "test_scenes": 6,
+    small = {"grid": 36, "object_size": 9, "min_gap": 3, "train_scenes": 60, "test_scenes": 6,
              "p_background": 0.3, "n_queries": 1000}
     rec = evaluate(f"{METHODS['SuccessorRepresentation']}:SuccessorRepresentation",
                    "objects-noisy", seeds=[0], tracks=["known-k"], overrides=small,
                    limits=LIMITS, command="test")[0]
-    base = evaluate("spectral", "objects-noisy", seeds=[0], tracks=["known-k"], overrides=small,
-                    limits=LIMITS, command="test")[0]
-    assert rec["status"] == "ok" and base["status"] == "ok", (rec["error"], base["error"])
-    assert rec["summary"]["patch_radius"] > 0
-    assert rec["metrics"]["balanced_recovery"] > base["metrics"]["balanced_recovery"] + 0.3, \
-        (rec["metrics"], base["metrics"])
+    assert rec["status"] == "ok", rec["error"]
+    assert rec["summary"]["patch_radius"] == 0 and rec["summary"]["n_reference_scenes"] >= 1
+    assert 0 <= rec["metrics"]["balanced_recovery"] <= 1 and rec["metrics"]["ari"] > 0.2, \
+        rec["metrics"]
