@@ -4,7 +4,7 @@
 
 Builds the site from ``results/`` and ``docs/`` into a temporary folder, opens its leaderboard
 page from disk in Debian's headless Chromium (``apt-get install chromium chromium-driver``;
-selenium from the ``test`` extra) at 1400 x 1010 CSS pixels, and writes the top of the page
+selenium from the ``test`` extra) at a 1560 x 1290 window, and writes the top of the page
 scaled to 3/4 with a 128-colour palette (a small PNG that still reads well).  Run it after
 ``smcbench reproduce`` so that the picture shows the published numbers.
 """
@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
             options.add_argument(flag)
         driver = webdriver.Chrome(service=Service(executable_path=CHROMEDRIVER), options=options)
         try:
-            driver.set_window_size(1400, 1010)
+            driver.set_window_size(1560, 1290)
             driver.get((site / "index.html").as_uri())
             raw = work / "raw.png"
             driver.save_screenshot(str(raw))
