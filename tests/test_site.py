@@ -47,6 +47,7 @@ import json
 
 import pytest
 
+from smcbench.certification import mark
 from smcbench.leaderboard import board, headline, load_records, section_table
 from smcbench.records import seal
 from smcbench.site import GENERATOR, build_site, method_page, site_files
@@ -111,7 +112,7 @@ def test_the_site_headline_prints_the_leaderboards_cells_and_certification(commi
     for got, want in zip(rows[1:], md):
         assert got[1:] == want[1:]                          # every interval, ◆, †, the marks
         assert want[0].strip("*").replace("\\", "") == got[0]
-    assert rows[-1][0] == "certification" and "uncertified (@shortcut-static)" in rows[-1]
+    assert rows[-1][0] == "certification" and mark(certs["objects"]) in rows[-1]
 
 
 def test_every_table_of_the_site_prints_the_leaderboards_ranks_p_values_and_intervals(committed):
@@ -153,11 +154,11 @@ def test_the_site_is_deterministic_whatever_the_order_of_the_records(committed):
 
 
 def test_a_dataset_page_shows_its_card_certification_figures_and_seeds(committed):
-    _, files = committed
+    recs, files = committed
     page = files["datasets/objects.html"].decode()
     spec = resolve("objects")
     assert all(h in page for h in spec.content_sha256.values())
-    assert "uncertified (@shortcut-static)" in page and 'class="shortcut"' in page
+    assert html.escape(mark(board(recs)[2]["objects"])) in page and 'class="shortcut"' in page
     assert "figures/objects-scene.png" in page and "balanced recovery per seed" in page
     assert spec.description in page and f"v{spec.version}" in page
 

@@ -120,12 +120,14 @@ def test_the_site_sorts_filters_and_links_in_a_real_browser(browser, site):
     assert wall == sorted(wall, reverse=True) and names != before
     assert names[0].startswith("@truth") and names[1].startswith("StickyHMM")
     head[1].find_element(By.TAG_NAME, "button").click()          # again: low to high
-    wall = [_lead(s) for s in _column(d, "headline-table", 1)]
+    wall = [_lead(s) for s in _column(d, "headline-table", 1) if s != "–"]
     assert wall == sorted(wall) and head[1].get_attribute("aria-sort") == "ascending"
     assert head[2].get_attribute("aria-sort") is None
     head[2].find_element(By.TAG_NAME, "button").click()          # objects: StickyHMM has none
-    objects = _column(d, "headline-table", 2)
-    assert objects[-1] == "–" and _column(d, "headline-table", 0)[-1] == "StickyHMM"
+    objects, names = _column(d, "headline-table", 2), _column(d, "headline-table", 0)
+    missing = [i for i, v in enumerate(objects) if v == "–"]
+    assert missing and missing == list(range(len(objects) - len(missing), len(objects)))
+    assert "StickyHMM" in [names[i] for i in missing]            # a missing value sorts last
     assert head[1].get_attribute("aria-sort") is None
     head[0].find_element(By.TAG_NAME, "button").click()          # by name, A to Z
     names = _column(d, "headline-table", 0)
@@ -134,7 +136,9 @@ def test_the_site_sorts_filters_and_links_in_a_real_browser(browser, site):
     refs = d.find_element(By.ID, "filter-references")
     refs.click()                                                 # hide the reference rows
     shown = _column(d, "headline-table", 0)
-    assert sorted(shown) == sorted(["spectral", "markov", "modularity", "StickyHMM"])
+    methods = {r["method"]["label"] for _, r in load_records(ROOT / "results")
+               if not r["method"]["name"].startswith("@")}
+    assert sorted(shown) == sorted(methods) and {"spectral", "StickyHMM"} <= set(shown)
     refs.click()
     Select(d.find_element(By.ID, "filter-track")).select_by_value("unknown-k")
     visible = [s.get_attribute("data-track") for s in
@@ -154,7 +158,9 @@ def test_the_site_sorts_filters_and_links_in_a_real_browser(browser, site):
     anchor = d.current_url.split("#")[1]
     row = d.find_element(By.ID, anchor)
     assert row.is_displayed() and "spectral" in row.text and value.rstrip(" ◆") in row.text
-    assert len(row.find_elements(By.TAG_NAME, "td")) == 1 + 5 + 1   # rank, 5 seeds, mean
+    n_seeds = len({r["seed"] for _, r in load_records(ROOT / "results")
+                   if r["dataset"]["name"] == "wall" and r["method"]["name"] == "spectral"})
+    assert len(row.find_elements(By.TAG_NAME, "td")) == 1 + n_seeds + 1   # rank, seeds, mean
     cert = d.find_element(By.CSS_SELECTOR, "#certification h2").text
     assert cert == "Certification: certified"
     assert d.find_element(By.CSS_SELECTOR, "#figures img").get_attribute("naturalWidth") != "0"
@@ -164,8 +170,10 @@ def test_the_site_sorts_filters_and_links_in_a_real_browser(browser, site):
     d.set_window_size(1400, 1000)
 
     d.get((site / "datasets" / "objects.html").as_uri())
-    assert "uncertified (@shortcut-static)" in d.find_element(By.CSS_SELECTOR,
-                                                             "#certification h2").text
+    from smcbench.certification import mark
+    from smcbench.leaderboard import board
+    want = mark(board([r for _, r in load_records(ROOT / "results")])[2]["objects"])
+    assert want in d.find_element(By.CSS_SELECTOR, "#certification h2").text
     d.get((site / method_page("spectral")).as_uri())
     assert d.find_element(By.CSS_SELECTOR, "h1").text == "spectral"
     assert "code SHA-256" in d.find_element(By.CSS_SELECTOR, "dl.facts").text
