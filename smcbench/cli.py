@@ -189,7 +189,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         for r in records:
             print(json.dumps(r, sort_keys=True))
     else:
-        print(summary_table(records))
+        if records:
+            print(summary_table(records))
         for r in records:
             if r["status"] != "ok":
                 print(f"error: {r['dataset']['name']} seed {r['seed']} {r['track']}: "

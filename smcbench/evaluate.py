@@ -102,6 +102,16 @@ def evaluate(method: str | MethodSpec,
                for d in items]
     specs = [d if isinstance(d, DatasetSpec) else folder_spec(f) if f is not None
              else resolve(d, overrides) for d, f in zip(items, folders)]
+    # a reference row a dataset's world cannot compute is not run there (said, not an error)
+    applicable = [mspec.name not in spec.make_world().not_applicable() for spec in specs]
+    for spec, ok in zip(specs, applicable):
+        if not ok:
+            logger.warning(f"{mspec.label} is not applicable to {spec.name}: "
+                           f"{spec.make_world().not_applicable()[mspec.name]}; not run")
+    specs = [s for s, ok in zip(specs, applicable) if ok]
+    folders = [f for f, ok in zip(folders, applicable) if ok]
+    if not specs:
+        return []
     if private_seed and any(folders):
         raise SpecError("--private-seed draws a fresh instance: a dataset folder holds only "
                         "its own")

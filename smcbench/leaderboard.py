@@ -472,6 +472,16 @@ def board(records: Iterable[RecordLike], keys=None
     return verified, sections, certs
 
 
+def not_applicable_lines(name: str) -> list[str]:
+    """The line saying which reference rows dataset ``name``'s world cannot compute, and why
+    (:meth:`smcbench.worlds.base.World.not_applicable`); none when every row applies."""
+    rows = resolve(name).make_world().not_applicable()
+    if not rows:
+        return []
+    return ["Not applicable here: " + "; ".join(f"`{row}` ({md_cell(why)})"
+                                                for row, why in rows.items()) + ".", ""]
+
+
 def _board(records: list[dict], keys=None) -> tuple[str, list[str]]:
     """The markdown and one warning line per incomplete entry."""
     records = _typed(records)
@@ -501,7 +511,7 @@ def _board(records: list[dict], keys=None) -> tuple[str, list[str]]:
         out += [RECORDED_TITLE, "", RECORDED_TEXT, ""]
         for sec in recorded:
             out += [f"### {sec.heading}", ""] + section_table(
-                sec.name, sec.track, [], verified, sec)[0] + [""]
+                sec.name, sec.track, [], verified, sec)[0] + [""] + not_applicable_lines(sec.name)
     summary, incomplete, warnings = summary_tables(sections)
     if summary:
         out += [SUMMARY_TITLE, ""] + summary + [

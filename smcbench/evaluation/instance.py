@@ -82,6 +82,11 @@ class Instance:
     def marginal(self, alpha: float | str) -> tuple[float, float]:
         """(mean log-likelihood, alpha used) of the marginal predictor: the world's implied
         predictor of outputs that say nothing (one contingency)."""
+        ll, used, _ = self.marginal_queries(alpha)
+        return ll, used
+
+    def marginal_queries(self, alpha: float | str) -> tuple[float, float, np.ndarray]:
+        """:meth:`marginal` and each query's log-likelihood (nats) under the marginal."""
         with self._lock:
             if alpha not in self._marginal:
                 train, test = self.view
@@ -89,7 +94,8 @@ class Instance:
                 lp = self.world.implied_log_proba(
                     train, test, self.world.structure_free_outputs(len(train), len(test)),
                     self.queries, self.answers, alpha, info)
-                self._marginal[alpha] = (metrics.mean_log_likelihood(lp), info["alpha"])
+                self._marginal[alpha] = (metrics.mean_log_likelihood(lp), info["alpha"],
+                                         np.asarray(lp, np.float64))
             return self._marginal[alpha]
 
     # -- the evaluator's own repeated work, done once per instance ---------------------------

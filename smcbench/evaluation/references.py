@@ -60,6 +60,10 @@ def reference_outputs(name: str, inst: Instance, seed: int,
     """
     world = inst.world
     n_train, n_test = len(inst.train), len(inst.test)
+    why = world.not_applicable().get(name)
+    if why is not None:
+        raise MethodError(f"reference {name} is not applicable to dataset "
+                          f"{inst.dataset.spec.name!r}: {why}")
     if name in SHORTCUTS:
         from threadpoolctl import threadpool_limits
         with threadpool_limits(1):

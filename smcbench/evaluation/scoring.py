@@ -53,7 +53,7 @@ def _score(inst: Instance, outputs: Mapping[str, Any], alpha: float | str) -> di
         m.update(ari=None, ami=None, n_scored=0, n_excluded=0)
     train, test = inst.view
     m.update(world.extra_metrics(train, test, queries, outputs))
-    marginal_ll, marginal_alpha = inst.marginal(alpha)
+    marginal_ll, marginal_alpha, marginal_lp = inst.marginal_queries(alpha)
     if "log_proba" in outputs:
         # a method's own answers, or a reference row's given distribution (``@simulator``)
         lp = np.asarray(outputs["log_proba"])[np.arange(len(queries)), inst.answers]
@@ -68,4 +68,5 @@ def _score(inst: Instance, outputs: Mapping[str, Any], alpha: float | str) -> di
     m["marginal_nll_nats"] = -marginal_ll
     m["marginal_alpha"] = marginal_alpha
     m["bits_gained"] = metrics.bits_gained(ll, marginal_ll)
+    m.update(world.prediction_metrics(queries, np.asarray(lp, np.float64), marginal_lp))
     return m

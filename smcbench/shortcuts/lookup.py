@@ -9,7 +9,12 @@ the answer off the observations it is given, not from any contingency.  Per worl
 * objects: each test scene's grid is rebuilt from the patches seen in it; where every element
   of the destination patch is known, the answer is read off exactly;
 * retina (when the description declares the fields and saccade vectors and the pixels are in
-  row-major order): the same with the scene's camera images.
+  row-major order): the same with the scene's camera images;
+* recorded logs (a continuous body whose queries ask a sensor codeword ``h`` steps ahead,
+  declared by ``horizons`` in the description): the visible readings of the query's window and
+  of the window after it (the recording resumes there, past the hidden steps) vote for their
+  codeword, weighted by how close their motor state is to the target's and how close in time
+  they are to the asked step (:func:`recorded_lookup`).
 
 A looked-up answer gets probability 1 - :data:`LOOKUP_EPS` (the rest spread evenly); the
 ``summary`` says which share of the queries was found (``lookup_hit_rate``).
@@ -21,6 +26,7 @@ from typing import Any, Callable
 import numpy as np
 from scipy.special import logsumexp
 
+from ..worlds.recorded import sensor_outcome
 from .common import Given, row_keys, unlabelled
 
 #: probability mass a looked-up answer leaves for the other outcomes (fixed in advance)
@@ -67,6 +73,62 @@ def wall_lookup(given: Given, window: int = 200, width: float = 0.04) -> tuple[n
     n = counts.sum(axis=1)
     lp = np.log((counts + 0.05) / (n[:, None] + 0.05 * k))
     return np.where(n[:, None] > 0, lp, fallback), float(np.mean(n > 0)) if len(n) else 0.0
+
+
+#: recorded lookup: time scale (steps) and motor kernel width (train standard deviations)
+RECORDED_TAU = 10.0
+RECORDED_WIDTH = 0.2
+#: recorded lookup: summed weight below which a query counts as not found (train fallback)
+RECORDED_MIN_WEIGHT = 1e-3
+
+
+def recorded_lookup(given: Given) -> tuple[np.ndarray, float]:
+    """Recorded logs: each query's codeword voted by the visible steps around the asked one.
+
+    The test split is windows (probe episodes, in time order) separated by the hidden steps
+    the queries ask about, ``max(horizons)`` of them after each window.  A query at a window's
+    last step ``i`` asks step ``i + h``; the steps of its own window are ``h + (last - t)``
+    steps before it, those of the next window ``max(horizons) - h + 1 + t`` steps after it.
+    Each votes for its codeword with weight ``exp(-distance / tau)`` times a Gaussian of its
+    motor state's distance to the target's (train standard deviations); a query with too
+    little weight takes the train histogram of codewords.
+    """
+    train, test, queries = given.train, given.test, given.queries
+    codebook = np.asarray(queries.alphabet["codebook"], np.float64)
+    k = int(queries.n_outcomes)
+    hmax = int(max(given.description["horizons"]))
+    marg = np.bincount(sensor_outcome(train.sensor, codebook), minlength=k) + 0.5
+    fallback = np.log(marg / marg.sum())
+    step = np.asarray(queries.step, np.int64)
+    target = np.asarray(queries.target, np.float64).reshape(len(step), -1)
+    h = target[:, 0]
+    motor = np.asarray(test.motor, np.float64).reshape(len(test), -1)
+    nm = motor.shape[1]
+    sd = np.asarray(train.motor, np.float64).reshape(len(train), -1).std(axis=0) if nm else \
+        np.zeros(0)
+    sd = np.where(sd > 0, sd, 1.0)
+    ep, t = np.asarray(test.episode, np.int64), np.asarray(test.t, np.int64)
+    code = sensor_outcome(test.sensor, codebook)
+    counts = np.zeros((len(step), k))
+    n = len(ep)
+    span = int(np.bincount(ep).max()) if n else 0      # the longest window: every row of two
+    for d in range(-span, span + 1):                   # 2 * span + 1 vectorised passes
+        j = step + d
+        jj = np.clip(j, 0, n - 1)
+        own = (j >= 0) & (j < n) & (ep[jj] == ep[step])
+        nxt = (j >= 0) & (j < n) & (ep[jj] == ep[step] + 1)
+        dist = np.where(own, h + (t[step] - t[jj]), hmax - h + 1 + t[jj])
+        w = np.exp(-np.abs(dist) / RECORDED_TAU)
+        if nm:
+            z = (motor[jj] - target[:, 1:1 + nm]) / (sd * RECORDED_WIDTH)
+            w = w * np.exp(-0.5 * (z * z).sum(axis=1))
+        w = np.where(own | nxt, w, 0.0)
+        np.add.at(counts, (np.arange(len(step)), code[jj]), w)
+    total = counts.sum(axis=1)
+    hit = total > RECORDED_MIN_WEIGHT
+    p = (counts + 1e-3 * np.exp(fallback)[None, :]) / (total[:, None] + 1e-3)
+    lp = np.where(hit[:, None], np.log(p), fallback[None, :])
+    return lp - logsumexp(lp, axis=1, keepdims=True), float(np.mean(hit)) if len(hit) else 0.0
 
 
 def scene_canvas(obs: Any, size: int, width: int,
@@ -158,6 +220,13 @@ def retina_lookup(given: Given) -> tuple[np.ndarray, float] | None:
 def lookup(given: Given) -> dict[str, Any]:
     """``@shortcut-lookup``: every query looked up in the observations given; one label."""
     out: dict[str, Any] = unlabelled(given)
+    if given.form == "continuous" and "horizons" in given.description and \
+            "codebook" in given.queries.alphabet:
+        found = recorded_lookup(given) if len(given.queries) else None
+        if found is not None:
+            out["log_proba"], hit = found
+            out["summary"] = {"lookup_hit_rate": hit}
+        return out
     found = {"continuous": wall_lookup, "patches": objects_lookup, "fields": retina_lookup,
              "pixels": retina_lookup}.get(given.form, lambda g: None)(given)
     if found is not None and len(given.queries):

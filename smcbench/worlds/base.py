@@ -211,6 +211,17 @@ class World:
     #: section, outside the headline, the certification and the summary
     recorded: ClassVar[bool] = False
 
+    def not_applicable(self) -> dict[str, str]:
+        """Reference rows this world cannot compute, each with the reason (default: none); the
+        evaluator refuses them with the reason and the leaderboard lists them as such."""
+        return {}
+
+    def prediction_metrics(self, queries, log_lik: np.ndarray, marginal_log_lik: np.ndarray
+                           ) -> dict[str, Any]:
+        """Prediction metrics beyond the pooled ones, from each query's log-likelihood (nats)
+        under the method's predictor and under the marginal (default: none)."""
+        return {}
+
     @property
     def map_shape(self) -> tuple[int, int] | None:
         """Shape of the visual-field map a method must return, or None if it returns none."""

@@ -11,7 +11,8 @@ steps are in no split, so no query's answer is in the observations a method is g
 
 Contingency recovery (ARI, AMI) is scored only when the map names a truth topic (the
 :attr:`Recorded.truth_label` parameter); without one a record carries no ARI and the world's
-headline is the prediction's bits gained over the marginal.
+headline is the prediction's bits gained over the marginal, pooled over the horizons and
+reported apart for the next step and for the k-step horizons (:meth:`Recorded.prediction_metrics`).
 """
 from __future__ import annotations
 
@@ -71,7 +72,9 @@ class Recorded(World):
     headline: ClassVar[str] = "bits_gained"
     headline_range: ClassVar[tuple[float, float]] = (-float("inf"), float("inf"))
     headline_title: ClassVar[str] = "bits gained"
-    table_metrics: ClassVar[tuple[tuple[str, str], ...]] = (("ARI", "ari"), ("AMI", "ami"))
+    table_metrics: ClassVar[tuple[tuple[str, str], ...]] = (
+        ("bits next step", "bits_gained_next"), ("bits k steps", "bits_gained_k"),
+        ("ARI", "ari"), ("AMI", "ami"))
 
     #: per-step truth label name (the map's truth topic), or "" when none is mapped
     truth_label: str = ""
@@ -106,6 +109,16 @@ class Recorded(World):
             if not ok:
                 raise ValueError(f"parameter {key!r} of world 'recorded' is out of range "
                                  f"({key}={getattr(self, key)!r})")
+
+    def not_applicable(self) -> dict[str, str]:
+        """``@simulator`` always (a log has no simulator: ``@truth`` is the bits bound where
+        truth is mapped); the rows made of the truth when no truth topic is mapped."""
+        out = {"@simulator": "a recorded log has no simulator to give the outcomes' "
+                             "distribution"}
+        if not self.truth_label:
+            why = "the map names no truth topic"
+            out.update({"@truth": why, "@state-majority": why, "@bound-single-reading": why})
+        return out
 
     # -- no simulator ---------------------------------------------------------------------
     def rollout_batches(self, setup: Mapping[str, np.ndarray], split: str,
@@ -238,6 +251,20 @@ class Recorded(World):
         return implied_log_proba(labels_train[src], self.context(target, edges), outcome,
                                  labels_test[queries.step], self.context(queries.target, edges),
                                  answers, queries.n_outcomes, alpha, info)
+
+    def prediction_metrics(self, queries, log_lik: np.ndarray, marginal_log_lik: np.ndarray
+                           ) -> dict[str, Any]:
+        """The bits gained over the marginal separately for next-step queries (the shortest
+        horizon, ``bits_gained_next``) and for the k-step queries (every longer horizon,
+        ``bits_gained_k``), beside the pooled ``bits_gained``; ``None`` where a kind has no
+        query (a map with one horizon has no k-step queries)."""
+        h = np.asarray(queries.target, np.float64).reshape(len(log_lik), -1)[:, 0]
+        nxt = h == min(self.horizons)
+        out: dict[str, Any] = {}
+        for key, sel in (("bits_gained_next", nxt), ("bits_gained_k", ~nxt)):
+            out[key] = float((log_lik[sel].mean() - marginal_log_lik[sel].mean()) / np.log(2.0)) \
+                if sel.any() else None
+        return out
 
     #: discrete states of the ``@state-majority`` row
     oracle_states: ClassVar[int] = 430
