@@ -39,11 +39,15 @@ def wall_rollout(n_episodes: int = 6, steps: int = 1500, seed: int = 0):
 
 def write_robot_log(path: Path, n_episodes: int = 6, steps: int = 1500, seed: int = 0,
                     drop: tuple[int, int] | None = (700, 760), gap_s: float = 1.0,
-                    backwards: bool = False, scan_every: int = 2) -> dict:
+                    backwards: bool = False, scan_every: int = 2, scan_latency: int = 0,
+                    stamp_offset_ns: int = 0) -> dict:
     """Record the rollout as ROS 2 messages; return what was recorded (for the assertions).
 
     ``drop``: (first, last) step of episode 1 whose ``/scan`` messages are missing;
-    ``backwards``: one ``/wall`` message logged earlier than the one before it.
+    ``backwards``: one ``/wall`` message logged earlier than the one before it;
+    ``scan_latency``: each ``/scan`` message is logged that many steps after the step it was
+    measured at (its header stamp), as a driver with latency would; ``stamp_offset_ns`` is
+    added to every ``/scan`` header stamp (another clock).
     """
     from mcap_ros2.writer import Writer
 
@@ -73,12 +77,13 @@ def write_robot_log(path: Path, n_episodes: int = 6, steps: int = 1500, seed: in
             dropped = drop is not None and episode[i] == 1 and \
                 drop[0] <= roll.obs["t"][i] <= drop[1]
             if i % scan_every == 0 and not dropped:
+                lt = ti + scan_latency * PERIOD_NS
                 w.write_message("/scan", schemas["sensor_msgs/msg/LaserScan"], M(
-                    header=header(ti, "laser"), angle_min=-0.1, angle_max=0.1,
+                    header=header(ti + stamp_offset_ns, "laser"), angle_min=-0.1, angle_max=0.1,
                     angle_increment=0.1, time_increment=0.0, scan_time=0.04, range_min=0.05,
                     range_max=float(world.s_max),
                     ranges=[float(reading[i]), float(2 * reading[i]), float("inf")],
-                    intensities=[]), log_time=ti, publish_time=ti)
+                    intensities=[]), log_time=lt, publish_time=lt)
             if i % 5 == 0:
                 lt = ti
                 if backwards and len(wall_times) == 10:

@@ -170,6 +170,7 @@ def test_a_recording_without_truth_has_no_ari(recording):
     ({"clock": {"rate_hz": 0}}, "map field 'clock.rate_hz': must be > 0"),
     ({"split": {"test_fraction": 1.5}}, "map field 'split.test_fraction': must be below 1"),
     ({"colour": 1}, "map field 'map': unknown key 'colour'"),
+    ({"time": "stamp"}, "map field 'time': expected one of 'header', 'log', got 'stamp'"),
     ({"truth": None}, "map field 'n_contingencies': required when no truth is mapped"),
 ])
 def test_a_bad_map_is_one_line_naming_the_topic_and_field(recording, changes, message):
@@ -392,3 +393,87 @@ def test_held_out_transitions_hide_every_asked_step_and_keep_the_rest():
     np.testing.assert_array_equal(qs.answers["outcome"], sensor_outcome(sensor[dst], codebook))
     assert not set(dst) & set(kept)                       # no answer is in the observations
     assert (qs.probe.obs["command"][qs.probe.obs["t"] == 0] == 0).all()
+
+
+@pytest.fixture(scope="module")
+def late_scans(tmp_path_factory):
+    """A log whose /scan messages are logged 3 steps after their header stamps (latency)."""
+    root = tmp_path_factory.mktemp("late")
+    log = root / "late.mcap"
+    info = write_robot_log(log, n_episodes=3, steps=600, drop=None, scan_every=1,
+                           scan_latency=3)
+    return log, info, root
+
+
+@pytest.mark.parametrize("time", ["header", "log", None])
+def test_message_times_are_header_stamps_by_default_or_log_times(late_scans, time):
+    """With header stamps the readings line up with the motor states they were measured at;
+    with log times every reading arrives 3 steps late (zero-order hold of the older one)."""
+    log, info, root = late_scans
+    changes = {"episodes": {"gap_s": 0.3, "min_steps": 100}}
+    if time is not None:
+        changes["time"] = time
+    folder = _import(root, log, f"time-{time}", **changes)
+    train = open_folder(folder).observations("train")
+    roll = info["roll"]
+    n0 = int((train.episode == 0).sum())
+    native = roll.obs["sensor"][:, 0].astype(np.float32).astype(np.float64)
+    if time == "log":
+        # the first step is when every topic has spoken: /scan's first message, 3 steps late
+        # (the last 3 steps of the episode hold the last motor state while late scans arrive)
+        np.testing.assert_array_equal(train.motor[:n0 - 3, 0], roll.obs["motor"][3:n0, 0])
+        np.testing.assert_array_equal(train.sensor[:n0, 0], native[:n0])
+    else:
+        np.testing.assert_array_equal(train.motor[:n0, 0], roll.obs["motor"][:n0, 0])
+        np.testing.assert_array_equal(train.sensor[:n0, 0], native[:n0])
+        assert n0 == 600
+
+
+@pytest.mark.parametrize("offset, message", [
+    (-1_700_000_000 * 1_000_000_000, "topic /scan: field header.stamp is 0 (unset) in message 0; "
+                                     "map \"time\": \"log\" to use the log times"),
+    (3600 * 1_000_000_000, "topic /scan: field header.stamp is +3600.000 s from its log times "
+                           "(another clock, e.g. simulation time) while topic /cmd has no header"),
+])
+def test_header_stamps_unset_or_on_another_clock_are_one_line_errors(tmp_path, offset, message):
+    log = tmp_path / "stamps.mcap"
+    write_robot_log(log, n_episodes=2, steps=300, drop=None, stamp_offset_ns=offset)
+    mp = tmp_path / "map.json"
+    mp.write_text(json.dumps(robot_map()))
+    with pytest.raises(TimelineError) as err:
+        import_log(log, mp, tmp_path / "out")
+    assert str(err.value).startswith(message) and "\n" not in str(err.value)
+    mp.write_text(json.dumps(robot_map(time="log")))
+    assert open_folder(import_log(log, mp, tmp_path / "out")).observations("train").sensor.size
+
+
+def test_header_stamps_going_backwards_name_the_field(tmp_path):
+    """The /scan stamps of a driver whose latency shrinks: stamps fall behind in log order."""
+    log = tmp_path / "late.mcap"
+    write_robot_log(log, n_episodes=2, steps=300, drop=None, stamp_offset_ns=0)
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from mcap_ros2.writer import Writer
+
+    from smcbench.ros.standard import DEFINITIONS
+    bad = tmp_path / "bad.mcap"
+    with open(log, "rb") as f, open(bad, "wb") as g:
+        w = Writer(g)
+        schemas: dict = {}
+        n_scan = 0
+        for schema, ch, msg, dec in make_reader(
+                f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(log_time_order=False):
+            if schema.name not in schemas:
+                schemas[schema.name] = w.register_msgdef(schema.name, DEFINITIONS[schema.name])
+            if ch.topic == "/scan":
+                n_scan += 1
+                if n_scan == 8:
+                    dec.header.stamp.sec -= 1
+            w.write_message(ch.topic, schemas[schema.name], dec, log_time=msg.log_time,
+                            publish_time=msg.publish_time)
+        w.finish()
+    mp = tmp_path / "map.json"
+    mp.write_text(json.dumps(robot_map()))
+    with pytest.raises(TimelineError, match=r"^topic /scan: the clock goes backwards at message 7 "
+                                            r"\(.* s after .* s, field header.stamp\)$"):
+        import_log(bad, mp, tmp_path / "out")

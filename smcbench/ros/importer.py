@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +28,7 @@ from ..worlds.recorded import CODEBOOK, Recorded
 from .cdr import Decoder, DecodeError, Node
 from .mapfile import FieldMap, ImportMap, MapError, read_map
 from .msgdef import MsgDefError, normal_type, parse_definitions
-from .paths import MessagePath, PathError, add_request
+from .paths import MessagePath, PathError, add_request, parse_path
 from .source import TopicData, read_topics
 from .timeline import NS, Series, TimelineError, check_clock, episodes, hold, test_start, ticks
 
@@ -64,6 +65,59 @@ def decode_series(data: dict[str, TopicData], paths: list[MessagePath]) -> list[
         for j, k in enumerate(ks):
             out[k] = Series(topic, paths[k].fields, td.times, values[j])
     return out  # type: ignore[return-value]
+
+
+#: a topic timed by its header stamps whose stamps sit further than this from its log times
+#: (median) cannot be mixed with topics timed by their log times: another clock
+MIXED_CLOCKS_S = 1.0
+
+
+def has_header(td: TopicData) -> bool:
+    """Whether the topic's messages carry a ``std_msgs/Header`` as their field ``header``."""
+    try:
+        defs = parse_definitions(td.type, td.definition)
+    except MsgDefError as exc:
+        raise MapError(f"topic {td.topic}: {exc}") from None
+    top = normal_type(td.type, td.type.split("/")[0])
+    return any(f.name == "header" and f.array is None and f.type == "std_msgs/Header"
+               for f in defs.get(top, []))
+
+
+def message_times(m: ImportMap, data: dict[str, TopicData]) -> dict[str, TopicData]:
+    """Each topic at the times the map says (``time``): its header stamps (``"header"``, for a
+    topic whose messages carry one) or its log times; every clock checked in log order.
+
+    A stamp of 0 (unset by the publisher) and a mix of header-stamped topics on another clock
+    than the log-timed ones (simulation time against wall time) are one-line errors naming the
+    topic and the field."""
+    stamped = sorted(t for t in data if m.time == "header" and has_header(data[t]))
+    out = dict(data)
+    offsets = {}
+    if stamped:
+        paths = [parse_path(f"{t}.header.stamp.{f}") for t in stamped for f in ("sec", "nanosec")]
+        values = decode_series(data, paths)
+        for j, topic in enumerate(stamped):
+            sec, nsec = values[2 * j].values[:, 0], values[2 * j + 1].values[:, 0]
+            stamp = sec.astype(np.int64) * NS + nsec.astype(np.int64)
+            unset = np.nonzero(stamp == 0)[0]
+            if len(unset):
+                raise TimelineError(f"topic {topic}: field header.stamp is 0 (unset) in message "
+                                    f"{int(unset[0])}; map \"time\": \"log\" to use the log times")
+            log = data[topic].times
+            out[topic] = replace(data[topic], times=stamp)
+            if len(stamp):
+                offsets[topic] = float(np.median(stamp - log)) / NS
+    for topic in sorted(out):
+        check_clock(topic, out[topic].times, "field header.stamp" if topic in offsets
+                    else "log time")
+    plain = sorted(set(data) - set(stamped))
+    far = sorted((t for t, off in offsets.items() if abs(off) > MIXED_CLOCKS_S))
+    if far and plain:
+        raise TimelineError(f"topic {far[0]}: field header.stamp is {offsets[far[0]]:+.3f} s from "
+                            f"its log times (another clock, e.g. simulation time) while topic "
+                            f"{plain[0]} has no header and is at its log time; map \"time\": "
+                            f"\"log\" to use the log times of every topic")
+    return out
 
 
 def _finite(series: Series, fm: FieldMap) -> np.ndarray:
@@ -109,8 +163,7 @@ def sensor_codebook(sensor: np.ndarray, k: int) -> np.ndarray:
 
 def build(m: ImportMap, data: dict[str, TopicData]) -> tuple[Rollout, Rollout, dict[str, Any]]:
     """The train and test rollouts of a log and the body's description parameters."""
-    for topic in sorted(data):
-        check_clock(topic, data[topic].times)
+    data = message_times(m, data)
     fields = list(m.observed + m.truth)
     paths = [f.path for f in fields] + ([m.episode_path] if m.episode_path else [])
     series = decode_series(data, paths)

@@ -10,6 +10,11 @@ the log becomes episodes and splits.  One JSON object (see the README's "Your ow
     lists of message paths (:mod:`smcbench.ros.paths`), each a string or
     ``{"path": ..., "clip": [lo, hi]}`` (values clipped; ``nan`` and ``+inf`` become ``hi``,
     ``-inf`` becomes ``lo``); ``motor`` may be empty, ``command`` and ``sensor`` may not;
+``time``
+    ``"header"`` (default) or ``"log"``: which time a message is at.  With ``"header"`` a topic
+    whose messages carry a ``std_msgs/Header`` (a field ``header``) is at its ``header.stamp``
+    (the time of the measurement, as ROS tools align messages), any other topic at its log time
+    (when the recorder received it); with ``"log"`` every topic is at its log time;
 ``episodes``
     ``{"gap_s": G, "topic": "/path", "min_steps": M}``: a step where some mapped topic's
     latest message is older than G seconds is dropped and ends its episode; with ``topic``, an
@@ -37,8 +42,10 @@ from typing import Any
 
 from .paths import MessagePath, PathError, parse_path
 
-FIELDS = ("name", "version", "description", "clock", "motor", "command", "sensor", "episodes",
+FIELDS = ("name", "version", "description", "clock", "time", "motor", "command", "sensor", "episodes",
           "split", "truth", "n_contingencies", "prediction")
+#: the message times a map can choose (the first is the default)
+TIMES = ("header", "log")
 PREDICTION_DEFAULTS = {"outcome_bins": 16, "context_bins": 10, "horizons": [1, 10], "window": 50}
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 
@@ -77,6 +84,8 @@ class ImportMap:
     n_contingencies: int | None = None
     prediction: dict[str, Any] = field(default_factory=lambda: dict(PREDICTION_DEFAULTS))
     sha256: str = ""
+    #: ``"header"``: a topic with a std_msgs/Header is at its stamp; ``"log"``: log times
+    time: str = TIMES[0]
 
     @property
     def observed(self) -> tuple[FieldMap, ...]:
@@ -178,6 +187,9 @@ def parse_map(raw: Any, sha256: str = "") -> ImportMap:
         if not isinstance(clock["topic"], str) or not clock["topic"].startswith("/"):
             _fail("clock.topic", f"expected a topic name like /scan, got {clock['topic']!r:.60}")
         clock_topic = clock["topic"]
+    time = raw.get("time", TIMES[0])
+    if time not in TIMES:
+        _fail("time", f"expected one of {', '.join(repr(t) for t in TIMES)}, got {time!r:.40}")
     episodes = _object(raw["episodes"], "episodes", ("gap_s", "topic", "min_steps"))
     if "gap_s" not in episodes and "topic" not in episodes:
         _fail("episodes", "give 'gap_s' (a silence that ends an episode) and/or 'topic'")
@@ -237,7 +249,8 @@ def parse_map(raw: Any, sha256: str = "") -> ImportMap:
                      sensor=_fields(raw["sensor"], "sensor", required=True),
                      gap_s=gap, episode_path=episode_path, min_steps=min_steps,
                      test_fraction=fraction, truth_name=truth_name, truth=truth,
-                     truth_bins=bins, n_contingencies=k, prediction=pred, sha256=sha256)
+                     truth_bins=bins, n_contingencies=k, prediction=pred, sha256=sha256,
+                     time=time)
 
 
 def read_map(path: Path) -> ImportMap:

@@ -31,13 +31,14 @@ class Series:
     values: np.ndarray
 
 
-def check_clock(topic: str, times: np.ndarray) -> None:
-    """Refuse a topic whose times go backwards in log order (one line naming it and where)."""
+def check_clock(topic: str, times: np.ndarray, source: str = "log time") -> None:
+    """Refuse a topic whose times (``source``: its log time or a header field) go backwards in
+    log order (one line naming the topic, the field and where)."""
     back = np.nonzero(np.diff(times) < 0)[0]
     if len(back):
         i = int(back[0]) + 1
         raise TimelineError(f"topic {topic}: the clock goes backwards at message {i} "
-                            f"({times[i] / NS:.9f} s after {times[i - 1] / NS:.9f} s)")
+                            f"({times[i] / NS:.9f} s after {times[i - 1] / NS:.9f} s, {source})")
 
 
 def ticks(times: dict[str, np.ndarray], rate_hz: float | None,
