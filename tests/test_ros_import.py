@@ -164,7 +164,10 @@ def test_a_recording_without_truth_has_no_ari(recording):
     ({"sensor": ["/scan.header.frame_id"]}, "field 'header.frame_id' is of type string, not numeric"),
     ({"sensor": ["/scan.header"]}, "field 'header' is a message (std_msgs/Header), not numeric"),
     ({"sensor": ["/scan.ranges"]}, "field 'ranges' is an array of float32: select elements"),
-    ({"sensor": ["/scan.ranges[0:5]"]}, "field ranges has 3 elements in message 0, the map asks for 5"),
+    ({"sensor": ["/scan.ranges[0:5]"]}, "field ranges has 3 elements in message 0, the map asks for element 4"),
+    ({"sensor": ["/scan.ranges[5]"]}, "field ranges has 3 elements in message 0, the map asks for element 5"),
+    ({"sensor": ["/scan.ranges[0:2:0]"]}, "message path '/scan.ranges[0:2:0]': slice step 0"),
+    ({"sensor": ["/scan.ranges[2:1]"]}, "message path '/scan.ranges[2:1]': slice [2:1] selects no element"),
     ({"sensor": ["/scan.ranges[2]"]}, "topic /scan: field ranges[2] is inf in message 0"),
     ({"sensor": ["scan.ranges[0]"]}, "map field 'sensor[0]': message path 'scan.ranges[0]'"),
     ({"clock": {"rate_hz": 0}}, "map field 'clock.rate_hz': must be > 0"),
@@ -477,3 +480,79 @@ def test_header_stamps_going_backwards_name_the_field(tmp_path):
     with pytest.raises(TimelineError, match=r"^topic /scan: the clock goes backwards at message 7 "
                                             r"\(.* s after .* s, field header.stamp\)$"):
         import_log(bad, mp, tmp_path / "out")
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"sensor": ["/odom.pose.x"]}, "the map names topic /odom, which the log does not have"),
+    ({"sensor": ["/scan.rangez[0]"]}, "topic /scan (sensor_msgs/LaserScan): no field 'rangez'"),
+    ({"sensor": ["/scan.header.frame_id"]}, "topic /scan: field 'header.frame_id' is of type "
+                                            "string, not numeric"),
+    ({"sensor": ["/scan.ranges[0:9]"]}, "topic /scan: field ranges has 3 elements in message 0, "
+                                        "the map asks for element 8"),
+    ({"clock": {"topic": "/nope"}}, "the map names topic /nope, which the log does not have"),
+    ({"truth": {"name": "w", "paths": ["/wall.dat"]}}, "topic /wall (std_msgs/Int32): no field 'dat'"),
+])
+def test_import_on_the_command_line_fails_in_one_line_and_writes_nothing(
+        recording, tmp_path, capsys, changes, message):
+    from smcbench.cli import main
+    log, _, _ = recording
+    mp = tmp_path / "map.json"
+    mp.write_text(json.dumps(robot_map(**changes)))
+    out = tmp_path / "ds"
+    assert main(["import", str(log), "--map", str(mp), "--out", str(out), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("smcbench: error: ") and message in err, err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["map.json"]
+
+
+def test_a_clock_going_backwards_on_the_command_line_is_one_line(tmp_path, capsys):
+    from smcbench.cli import main
+    log = tmp_path / "back.mcap"
+    write_robot_log(log, n_episodes=2, steps=300, backwards=True)
+    mp = tmp_path / "map.json"
+    mp.write_text(json.dumps(robot_map()))
+    assert main(["import", str(log), "--map", str(mp), "--out", str(tmp_path / "ds"),
+                 "--quiet"]) == 1
+    err = capsys.readouterr().err
+    # one nanosecond back, said exactly (not two equal-looking floats)
+    assert err == ("smcbench: error: topic /wall: the clock goes backwards at message 10 "
+                   "(1700000000.899999999 s after 1700000000.900000000 s, log time)\n")
+    assert not (tmp_path / "ds").exists()
+
+
+def test_an_import_that_fails_while_writing_leaves_the_previous_folder_as_it_was(
+        recording, imported, tmp_path, monkeypatch):
+    import shutil
+
+    import smcbench.ros.importer as importer
+    log, _, _ = recording
+    folder, _ = imported
+    out = tmp_path / "ds"
+    shutil.copytree(folder, out)
+    before = {p.name: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    mp = tmp_path / "map.json"
+    mp.write_text(json.dumps(robot_map(prediction={"outcome_bins": 6, "context_bins": 4,
+                                                   "horizons": [1, 5], "window": 40})))
+
+    def broken(*args, **kwargs):
+        raise OSError("disk full")
+    monkeypatch.setattr(importer, "atomic_write", broken)     # after both logs are written
+    with pytest.raises(OSError, match="disk full"):
+        import_log(log, mp, out)
+    assert {p.name: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "map.json"]   # no staging left
+    monkeypatch.undo()
+    import_log(log, mp, out)                                   # a dataset folder is replaced
+    assert open_folder(out).world.outcome_bins == 6 and verify(out)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "map.json"]
+
+
+def test_an_import_never_writes_into_a_folder_of_other_files(recording, tmp_path):
+    from smcbench.ros.outfolder import OutputError
+    log, _, _ = recording
+    mp = tmp_path / "map.json"
+    mp.write_text(json.dumps(robot_map()))
+    with pytest.raises(OutputError, match=r"--out is a folder holding other files"):
+        import_log(log, mp, tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["map.json"]

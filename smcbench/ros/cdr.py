@@ -262,7 +262,8 @@ class Decoder:
         short = np.nonzero(count < need)[0]
         if len(short):
             raise DecodeError(f"topic {self.topic}: field {self.where} has {count[short[0]]} "
-                              f"elements in message {short[0]}, the map asks for {need}")
+                              f"elements in message {short[0]}, the map asks for element "
+                              f"{need - 1}")
         if len(idx) == 0:
             return np.zeros((len(start), 0))
         lo, size = int(idx.min()), PRIMITIVE_SIZES[f.type]

@@ -28,6 +28,7 @@ from ..worlds.recorded import CODEBOOK, Recorded
 from .cdr import Decoder, DecodeError, Node
 from .mapfile import FieldMap, ImportMap, MapError, read_map
 from .msgdef import MsgDefError, normal_type, parse_definitions
+from .outfolder import check_out, staged
 from .paths import MessagePath, PathError, add_request, parse_path
 from .source import TopicData, read_topics
 from .timeline import NS, Series, TimelineError, check_clock, episodes, hold, test_start, ticks
@@ -232,6 +233,7 @@ def import_log(log: str | Path, map_file: str | Path | ImportMap, out: str | Pat
     """
     log, out = Path(log), Path(out)
     m = map_file if isinstance(map_file, ImportMap) else read_map(Path(map_file))
+    check_out(out)
     logger.info("reading %s", log)
     data = read_topics(log, m.topics())
     try:
@@ -261,11 +263,12 @@ def import_log(log: str | Path, map_file: str | Path | ImportMap, out: str | Pat
         sink("test", "/queries", {"step": qs.inputs["step"], "target": qs.inputs["target"]})
         sink("test", "/queries/alphabet", {CODEBOOK: qs.inputs[CODEBOOK]})
         sink("test", "/truth/answers", qs.answers)
-    manifest = write_instance(out, spec, SEED, fill)
-    spec_file = dict(spec.to_json(), content_sha256={str(SEED): manifest["content_sha256"]})
-    (out / SPEC_FOLDER).mkdir(exist_ok=True)
-    atomic_write(out / SPEC_FOLDER / f"{m.name}.json",
-                 json.dumps(spec_file, indent=2, sort_keys=True) + "\n")
+    with staged(out) as folder:          # the whole folder appears at once, or nothing
+        manifest = write_instance(folder, spec, SEED, fill)
+        spec_file = dict(spec.to_json(), content_sha256={str(SEED): manifest["content_sha256"]})
+        (folder / SPEC_FOLDER).mkdir(exist_ok=True)
+        atomic_write(folder / SPEC_FOLDER / f"{m.name}.json",
+                     json.dumps(spec_file, indent=2, sort_keys=True) + "\n")
     logger.info("imported %d train and %d test steps, %d queries", train.n_steps,
                 qs.probe.n_steps, len(qs.answers["outcome"]))
     return out

@@ -67,9 +67,12 @@ def parse_path(text: str) -> MessagePath:
                 raise PathError(f"message path {text!r}: empty index in {part!r}")
             sel = Selection(index=_int(a, text))
         else:
-            sel = Selection(start=_int(a, text) or 0, stop=_int(b, text), step=_int(c, text) or 1)
-            if sel.step == 0:
+            step = _int(c, text)
+            if step == 0:
                 raise PathError(f"message path {text!r}: slice step 0")
+            sel = Selection(start=_int(a, text) or 0, stop=_int(b, text), step=step or 1)
+            if sel.stop is not None and sel.stop <= sel.start:
+                raise PathError(f"message path {text!r}: slice [{a}:{b}] selects no element")
         segments.append((name, sel))
     return MessagePath(text.strip(), topic, tuple(segments))
 

@@ -38,7 +38,13 @@ def check_clock(topic: str, times: np.ndarray, source: str = "log time") -> None
     if len(back):
         i = int(back[0]) + 1
         raise TimelineError(f"topic {topic}: the clock goes backwards at message {i} "
-                            f"({times[i] / NS:.9f} s after {times[i - 1] / NS:.9f} s, {source})")
+                            f"({seconds(times[i])} s after {seconds(times[i - 1])} s, {source})")
+
+
+def seconds(t_ns: int | np.integer) -> str:
+    """A time in ns as exact decimal seconds (a float would print 1 ns apart as equal)."""
+    t = int(t_ns)
+    return f"{'-' if t < 0 else ''}{abs(t) // NS}.{abs(t) % NS:09d}"
 
 
 def ticks(times: dict[str, np.ndarray], rate_hz: float | None,

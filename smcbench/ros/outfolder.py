@@ -1,0 +1,62 @@
+"""The import's output folder, written whole or not at all.
+
+An import writes its instance into a hidden staging folder beside ``--out`` (under the same
+name, so the manifest names the instance as ``--out`` does) and renames it into place once
+every file is written; on any failure the staging folder is removed and ``--out`` is as it
+was.  An existing dataset folder at ``--out`` is replaced; an existing folder holding anything
+else is refused (an import never deletes a user's files).
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
+
+#: the file that marks a folder as a dataset instance (an import may replace it)
+MANIFEST = "manifest.json"
+
+
+class OutputError(ValueError):
+    """An output folder an import cannot write or replace; names the folder."""
+
+
+def check_out(out: Path) -> None:
+    """Refuse ``out`` unless it is absent, an empty folder, or a dataset folder (one line)."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out}: --out is a file, not a folder")
+    if out.is_dir() and any(out.iterdir()) and not (out / MANIFEST).is_file():
+        raise OutputError(f"{out}: --out is a folder holding other files (not a dataset "
+                          f"folder); give a new or empty folder")
+
+
+@contextmanager
+def staged(out: Path) -> Iterator[Path]:
+    """A fresh folder to write the instance into; renamed to ``out`` when the block ends
+    without error, removed (``out`` untouched) when it raises."""
+    out = Path(out)
+    check_out(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.importing-", dir=out.parent))
+    try:
+        yield stage / out.name
+        _publish(stage / out.name, out)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def _publish(new: Path, out: Path) -> None:
+    """Rename ``new`` to ``out``; an existing ``out`` is moved aside first, then removed."""
+    if not out.exists():
+        os.replace(new, out)
+        return
+    old = new.parent / f"{out.name}.replaced"
+    os.replace(out, old)
+    try:
+        os.replace(new, out)
+    except OSError:
+        os.replace(old, out)
+        raise
