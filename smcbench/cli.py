@@ -362,7 +362,9 @@ def _add_data_commands(sub: Any) -> None:
                    "(the last two need: pip install 'smcbench[ros]')")
     s.add_argument("--map", required=True, metavar="MAP.json",
                    help="the import map: which message fields are motor, command, sensor, truth")
-    s.add_argument("--out", required=True, metavar="DIR", help="the dataset folder to write")
+    s.add_argument("--out", required=True, metavar="DIR", help="the dataset folder to write: "
+                   "new, empty, or an earlier import (replaced whole once the new one is "
+                   "written; nothing is written if the import fails)")
     s.add_argument("--summary", action="store_true", help="print the instance's summary")
     s.add_argument("--quiet", action="store_true", help="no progress lines")
     s.set_defaults(func=cmd_import)

@@ -556,3 +556,20 @@ def test_an_import_never_writes_into_a_folder_of_other_files(recording, tmp_path
     with pytest.raises(OutputError, match=r"--out is a folder holding other files"):
         import_log(log, mp, tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["map.json"]
+
+
+def test_an_import_never_replaces_a_generated_dataset(recording, tmp_path):
+    from smcbench.generate import generate
+    from smcbench.ros.outfolder import OutputError
+    from smcbench.spec import resolve
+    log, _, _ = recording
+    out = tmp_path / "wall-s0"
+    generate(resolve("wall", {"train_steps": 2000, "test_steps": 1000, "episode_steps": 1000,
+                              "n_queries": 100}), 0, out=out)
+    before = (out / "manifest.json").read_bytes()
+    mp = tmp_path / "map.json"
+    mp.write_text(json.dumps(robot_map()))
+    with pytest.raises(OutputError, match=r"--out is a dataset folder of world 'wall', not an "
+                                          r"earlier import"):
+        import_log(log, mp, out)
+    assert (out / "manifest.json").read_bytes() == before

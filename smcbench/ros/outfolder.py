@@ -3,11 +3,12 @@
 An import writes its instance into a hidden staging folder beside ``--out`` (under the same
 name, so the manifest names the instance as ``--out`` does) and renames it into place once
 every file is written; on any failure the staging folder is removed and ``--out`` is as it
-was.  An existing dataset folder at ``--out`` is replaced; an existing folder holding anything
-else is refused (an import never deletes a user's files).
+was.  An earlier import at ``--out`` is replaced; an existing folder holding anything else (a
+generated dataset included) is refused: an import never deletes what it did not write.
 """
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import tempfile
@@ -15,8 +16,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
-#: the file that marks a folder as a dataset instance (an import may replace it)
+#: the file that marks a folder as a dataset instance, and the world of an imported one
 MANIFEST = "manifest.json"
+RECORDED = "recorded"
 
 
 class OutputError(ValueError):
@@ -28,9 +30,18 @@ def check_out(out: Path) -> None:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out}: --out is a file, not a folder")
-    if out.is_dir() and any(out.iterdir()) and not (out / MANIFEST).is_file():
+    if not out.is_dir() or not any(out.iterdir()):
+        return
+    if not (out / MANIFEST).is_file():
         raise OutputError(f"{out}: --out is a folder holding other files (not a dataset "
                           f"folder); give a new or empty folder")
+    try:
+        world = json.loads((out / MANIFEST).read_text())["spec"]["world"]
+    except (ValueError, KeyError, TypeError, OSError):
+        world = None
+    if world != RECORDED:
+        raise OutputError(f"{out}: --out is a dataset folder of world {world!r}, not an earlier "
+                          f"import; give a new or empty folder")
 
 
 @contextmanager
