@@ -30,6 +30,12 @@ def check_out(out: Path) -> None:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out}: --out is a file, not a folder")
+    base = out.absolute().parent
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir() or not os.access(base, os.W_OK | os.X_OK):
+        raise OutputError(f"{out}: cannot write the dataset folder there ({base} is not a "
+                          f"writable folder)")
     if not out.is_dir() or not any(out.iterdir()):
         return
     if not (out / MANIFEST).is_file():
@@ -50,8 +56,12 @@ def staged(out: Path) -> Iterator[Path]:
     without error, removed (``out`` untouched) when it raises."""
     out = Path(out)
     check_out(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.importing-", dir=out.parent))
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.importing-", dir=out.parent))
+    except OSError as exc:
+        raise OutputError(f"{out}: cannot write the dataset folder there "
+                          f"({exc.strerror or exc})") from None
     try:
         yield stage / out.name
         _publish(stage / out.name, out)
