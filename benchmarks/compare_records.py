@@ -3,7 +3,8 @@
     python benchmarks/compare_records.py results/ /tmp/new-results/
 
 Records are matched by their path below each folder (method, parameters, track, seed, dataset);
-for every pair present in both, each metric is compared exactly (floats within 1e-12).  Prints
+for every pair present in both, each metric and each entry of the summary (a reference row's
+chosen candidate and per-candidate values) is compared exactly (floats within 1e-12).  Prints
 the pairs compared, the records that differ with the metrics that moved, and the records found
 on one side only; exits 1 if any pair differs.  Used to show that a change of the evaluator
 (confinement, the reply format, a refactor) leaves every score as it was.
@@ -40,6 +41,10 @@ def compare(old: Path, new: Path) -> tuple[int, list[str], list[str]]:
         moved = [f"{k} {a['metrics'].get(k)!r} -> {b['metrics'].get(k)!r}"
                  for k in sorted(set(a["metrics"]) | set(b["metrics"]))
                  if k not in VOLATILE and not _same(a["metrics"].get(k), b["metrics"].get(k))]
+        # a reference row's summary (the chosen candidate, each candidate's value) counts too
+        sa, sb = a.get("summary") or {}, b.get("summary") or {}
+        moved += [f"summary.{k} {sa.get(k)!r} -> {sb.get(k)!r}" for k in sorted(set(sa) | set(sb))
+                  if not _same(sa.get(k), sb.get(k))]
         if moved:
             differ.append(f"{rel}: " + "; ".join(moved))
     alone = [f"only in {old}: {r}" for r in sorted(set(olds) - set(news))][:20]

@@ -31,6 +31,7 @@ class Instance:
         self._marginal: dict[float | str, tuple[float, float]] = {}
         self._scores: dict[tuple[str, str], dict[str, Any]] = {}
         self._references: dict[tuple[str, int], dict[str, Any]] = {}
+        self._shared: dict[tuple, Any] = {}
         self._lock = threading.Lock()
 
     def __repr__(self) -> str:
@@ -122,6 +123,19 @@ class Instance:
         with self._lock:
             self._references[(name, seed)] = out
         return out
+
+    def observable_once(self, key: tuple, compute: Callable[[], Any]) -> Any:
+        """``compute()`` once per ``key`` on this instance, kept while the instance is: the
+        evaluator's own pure work on the *observations* that several reference rows repeat (the
+        static candidates' fits, which ``@shortcut-static``, ``@shortcut-sensor`` and
+        ``@shortcut-static-best`` share).  Never fed by a method's reply: a submitted method runs
+        in its own sandbox and sees none of it."""
+        with self._lock:
+            if key in self._shared:
+                return self._shared[key]
+        value = compute()
+        with self._lock:
+            return self._shared.setdefault(key, value)
 
 
 def outputs_digest(outputs: Mapping[str, Any]) -> str:

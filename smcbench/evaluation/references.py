@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from ..methods import MethodError
-from ..shortcuts import SHORTCUTS, Given, shortcut_outputs
+from ..shortcuts import POOLED, SHORTCUTS, CandidatePool, Given, shortcut_outputs
 from .instance import Instance
 
 #: the single-reading bound row
@@ -63,8 +63,9 @@ def reference_outputs(name: str, inst: Instance, seed: int,
     if name in SHORTCUTS:
         from threadpoolctl import threadpool_limits
         with threadpool_limits(1):
-            out = shortcut_outputs(name, _given(inst, seed, track),
-                                   world.structure_free_outputs(n_train, n_test))
+            given = _given(inst, seed, track)
+            out = shortcut_outputs(name, given, world.structure_free_outputs(n_train, n_test),
+                                   candidate_pool(inst, given) if name in POOLED else None)
     elif name == STATIC_BEST:
         out = static_best_outputs(inst, seed, track)
     elif name == BOUND_SINGLE_READING:
@@ -101,6 +102,16 @@ def _given(inst: Instance, seed: int, track: str) -> Given:
     return Given(inst.train, inst.test, inst.queries, inst.train.description, k, seed)
 
 
+def candidate_pool(inst: Instance, given: Given) -> CandidatePool:
+    """The static candidates fitted on the instance's train readings for ``given``'s k and
+    seed, once per instance (:meth:`Instance.observable_once`): ``@shortcut-static``,
+    ``@shortcut-sensor`` and ``@shortcut-static-best`` of both tracks fit the same candidates on
+    the same readings, so they share the fits (the evaluator's own code on observations only;
+    a submitted method never sees the pool)."""
+    return inst.observable_once(("static-candidates", int(given.seed), int(given.k)),
+                                lambda: CandidatePool(given))
+
+
 def static_best_outputs(inst: Instance, seed: int, track: str) -> dict[str, Any]:
     """The ``@shortcut-static-best`` row: of the static candidates' labellings (each fitted
     on train without truth, :func:`smcbench.shortcuts.static.candidate_labels`), the one
@@ -115,8 +126,9 @@ def static_best_outputs(inst: Instance, seed: int, track: str) -> dict[str, Any]
     from .scoring import score
     world = inst.world
     base = world.structure_free_outputs(len(inst.train), len(inst.test))
+    given = _given(inst, seed, track)
     with threadpool_limits(1):
-        labels = candidate_labels(_given(inst, seed, track))
+        labels = candidate_labels(given, pool=candidate_pool(inst, given))
     alpha = inst.dataset.spec.evaluation["alpha"]
 
     def num(v: Any) -> float:
@@ -131,7 +143,7 @@ def static_best_outputs(inst: Instance, seed: int, track: str) -> dict[str, Any]
             continue
         seen[key] = cand
         out = dict(base, **lab)
-        m = score(inst, out, alpha)
+        m = score(inst, out, alpha, with_ami=world.headline == "ami")   # else AMI ranks nothing
         scored[cand] = (out, (num(m.get(world.headline)), num(m.get("ari")),
                               num(m.get("bits_gained"))))
     best = max(scored, key=lambda c: scored[c][1])

@@ -26,27 +26,32 @@ from .. import metrics
 from .instance import Instance
 
 
-def score(inst: Instance, outputs: Mapping[str, Any], alpha: float | str) -> dict[str, Any]:
+def score(inst: Instance, outputs: Mapping[str, Any], alpha: float | str,
+          with_ami: bool = True) -> dict[str, Any]:
     """All metrics of one run's validated outputs.
 
     ``alpha`` smooths the implied predictors: a number, or ``"heldout"`` to choose it per model
     (the method's and the marginal's, each on held-out train samples), reported as ``alpha``
     and ``marginal_alpha``.  Sums run on one BLAS/OpenMP thread, so any thread setting gives
-    the same metrics.
+    the same metrics.  ``with_ami`` False leaves AMI out (None): its expected-MI term is the
+    slowest recovery metric, and a caller that only ranks outputs by other metrics (the
+    envelope of the static candidates) does not need it; every record has it.
     """
     from threadpoolctl import threadpool_limits
     with threadpool_limits(1):
-        return _score(inst, outputs, alpha)
+        return _score(inst, outputs, alpha, with_ami)
 
 
-def _score(inst: Instance, outputs: Mapping[str, Any], alpha: float | str) -> dict[str, Any]:
+def _score(inst: Instance, outputs: Mapping[str, Any], alpha: float | str,
+           with_ami: bool = True) -> dict[str, Any]:
     world, queries = inst.world, inst.queries
     m: dict[str, Any] = {"n_queries": int(len(queries)),
                          "n_labels": int(np.unique(outputs["labels_test"]).size)}
     scored = inst.scored
     if scored.mask is not None:
         lab = np.asarray(outputs["labels_test"])[scored.mask]
-        m.update(ari=metrics.ari(scored.labels, lab), ami=metrics.ami(scored.labels, lab),
+        m.update(ari=metrics.ari(scored.labels, lab),
+                 ami=metrics.ami(scored.labels, lab) if with_ami else None,
                  n_scored=int(scored.mask.sum()), n_excluded=scored.excluded)
         m.update(world.recovery_metrics(scored.labels, lab))
     else:

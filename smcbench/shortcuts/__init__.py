@@ -25,7 +25,7 @@ import numpy as np
 from .blind import description_only, sensor_only, time_only
 from .common import Given
 from .lookup import lookup
-from .static import static
+from .static import CandidatePool, static
 
 #: the suite, by reference-row name
 SHORTCUTS: dict[str, Callable[[Given], dict[str, Any]]] = {
@@ -37,15 +37,22 @@ SHORTCUTS: dict[str, Callable[[Given], dict[str, Any]]] = {
 }
 
 
-def shortcut_outputs(name: str, given: Given,
-                     structure_free: Mapping[str, np.ndarray]) -> dict[str, Any]:
+#: the shortcuts that choose among the static candidates (they accept a :class:`CandidatePool`)
+POOLED = ("@shortcut-static", "@shortcut-sensor")
+
+
+def shortcut_outputs(name: str, given: Given, structure_free: Mapping[str, np.ndarray],
+                     pool: CandidatePool | None = None) -> dict[str, Any]:
     """Outputs of shortcut ``name``: what it returns over the world's structure-free outputs
-    (a shortcut that draws no map keeps the world's empty map), labels as int64."""
+    (a shortcut that draws no map keeps the world's empty map), labels as int64.  ``pool``:
+    the static candidates already fitted on ``given``'s readings, for the :data:`POOLED` rows
+    (the same outputs as without it, fitted once)."""
     out = dict(structure_free)
-    out.update(SHORTCUTS[name](given))
+    out.update(SHORTCUTS[name](given, pool=pool) if name in POOLED and pool is not None
+               else SHORTCUTS[name](given))
     out["labels_train"] = np.asarray(out["labels_train"], np.int64)
     out["labels_test"] = np.asarray(out["labels_test"], np.int64)
     return out
 
 
-__all__ = ["SHORTCUTS", "Given", "shortcut_outputs"]
+__all__ = ["POOLED", "SHORTCUTS", "CandidatePool", "Given", "shortcut_outputs"]

@@ -15,7 +15,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .common import Given, unlabelled
-from .static import SENSOR_ONLY, static
+from .static import SENSOR_ONLY, CandidatePool, static
 
 
 def geometric_map(description: Mapping[str, Any]) -> np.ndarray | None:
@@ -52,9 +52,10 @@ def description_only(given: Given) -> dict[str, Any]:
     return out
 
 
-def sensor_only(given: Given) -> dict[str, Any]:
-    """``@shortcut-sensor``: the most stable clustering of the sensor values alone."""
-    return static(given, SENSOR_ONLY)
+def sensor_only(given: Given, pool: CandidatePool | None = None) -> dict[str, Any]:
+    """``@shortcut-sensor``: the most stable clustering of the sensor values alone (``pool``:
+    the static candidates already fitted on ``given``'s readings)."""
+    return static(given, SENSOR_ONLY, pool)
 
 
 def time_only(given: Given) -> dict[str, Any]:

@@ -14,11 +14,16 @@ candidate and each candidate's score.
 :func:`candidate_labels` gives every candidate's labels (its half-A fit, the very labeller the
 choice would use), so that the evaluator can publish the best of them on the test truth
 (``@shortcut-static-best``, :mod:`smcbench.evaluation.references`): the envelope a sceptic who
-tried every candidate would report.
+tried every candidate would report.  A :class:`CandidatePool` fits every candidate once and
+labels the steps with each once, so that ``@shortcut-static``, ``@shortcut-sensor`` (a subset
+of the candidates) and the envelope, which the evaluator computes on the same instance, share
+one set of fits (each fit is a deterministic function of the readings, k and the seed, so the
+labels are the same as when each row fitted its own).
 """
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -116,11 +121,45 @@ def fit_candidates(given: Given, names: tuple[str, ...] | None = None,
     return out
 
 
-def stability(given: Given, names: tuple[str, ...] | None = None
-              ) -> tuple[str, dict[str, float], Labeller]:
+class CandidatePool:
+    """Every applicable candidate fitted once on ``given`` (both train halves, scored by
+    stability, :func:`fit_candidates`) and each one's train and test labels computed once, on
+    first use: the shared work of the rows that choose among, or publish, the candidates.
+
+    It depends on ``given`` through its readings, k and seed only (the candidates read nothing
+    else), so a pool made for one track serves the other where k is the same."""
+
+    def __init__(self, given: Given) -> None:
+        self.given = given
+        self._fitted: list[Fitted] | None = None
+        self._labels: dict[str, dict[str, np.ndarray]] = {}
+        self._lock = threading.RLock()
+
+    def fitted(self, names: tuple[str, ...] | None = None) -> list[Fitted]:
+        """The fitted candidates of ``names`` (default all), in :data:`CANDIDATES` order."""
+        with self._lock:
+            if self._fitted is None:
+                self._fitted = fit_candidates(self.given)
+        return [f for f in self._fitted if names is None or f.name in names]
+
+    def labels(self, name: str) -> dict[str, np.ndarray]:
+        """Candidate ``name``'s train and test labels (its half-A fit), fresh copies."""
+        with self._lock:
+            if name not in self._labels:
+                fit = {f.name: f for f in self.fitted()}
+                if name not in fit:
+                    raise ValueError(f"static candidate {name!r} does not apply to these readings")
+                self._labels[name] = _apply(fit[name].label, self.given)
+            return {k: v.copy() for k, v in self._labels[name].items()}
+
+
+def stability(given: Given, names: tuple[str, ...] | None = None,
+              pool: CandidatePool | None = None) -> tuple[str, dict[str, float], Labeller]:
     """(chosen candidate, score of each, the chosen one's labeller fitted on half A), over
-    the candidates ``names`` (default all) that apply to the readings."""
-    fitted = [f for f in fit_candidates(given, names) if CANDIDATES[f.name].ranked]
+    the candidates ``names`` (default all) that apply to the readings; ``pool`` holds the
+    fits already made on ``given``'s readings."""
+    fitted = [f for f in (pool.fitted(names) if pool is not None else fit_candidates(given, names))
+              if CANDIDATES[f.name].ranked]
     if not fitted:
         raise ValueError(f"no static candidate of {names} applies to these readings")
     best = max(enumerate(fitted), key=lambda f: (round(f[1].score, 2), f[1].groups, -f[0]))[1]
@@ -134,25 +173,30 @@ def _apply(label: Labeller, given: Given) -> dict[str, np.ndarray]:
                 "labels_test": label(np.asarray(given.test.sensor), np.asarray(given.test.motor))}
 
 
-def static(given: Given, names: tuple[str, ...] | None = None) -> dict[str, Any]:
+def static(given: Given, names: tuple[str, ...] | None = None,
+           pool: CandidatePool | None = None) -> dict[str, Any]:
     """``@shortcut-static``: every step labelled by the most stable single-reading clustering
-    (of the candidates ``names``, default all)."""
+    (of the candidates ``names``, default all); ``pool``: the fits made on ``given``'s
+    readings (the same labels as fitting here, made once)."""
     if given.k < 2:
         return unlabelled(given)
-    best, scores, label = stability(given, names)
-    out = _apply(label, given)
+    best, scores, label = stability(given, names, pool)
+    out = pool.labels(best) if pool is not None else _apply(label, given)
     out["summary"] = {"candidate": best, **{f"stability.{k}": v for k, v in scores.items()}}
     return out
 
 
-def candidate_labels(given: Given, names: tuple[str, ...] | None = None
-                     ) -> dict[str, dict[str, np.ndarray]]:
+def candidate_labels(given: Given, names: tuple[str, ...] | None = None,
+                     pool: CandidatePool | None = None) -> dict[str, dict[str, np.ndarray]]:
     """Every applicable candidate's train and test labels (its half-A fit, as
-    :func:`static` would use it), by name; one unlabelled entry when k < 2."""
+    :func:`static` would use it), by name; one unlabelled entry when k < 2.  ``pool``: the
+    fits made on ``given``'s readings."""
     if given.k < 2:
         return {"unlabelled": unlabelled(given)}
+    if pool is not None:
+        return {f.name: pool.labels(f.name) for f in pool.fitted(names)}
     return {f.name: _apply(f.label, given) for f in fit_candidates(given, names, stable=False)}
 
 
-__all__ = ["CANDIDATES", "SENSOR_ONLY", "Fitted", "Part", "candidate_labels", "effective_groups",
+__all__ = ["CANDIDATES", "SENSOR_ONLY", "CandidatePool", "Fitted", "Part", "candidate_labels", "effective_groups",
            "fit_candidates", "halves", "radius_clusters", "stability", "static"]
