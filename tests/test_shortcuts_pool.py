@@ -79,3 +79,17 @@ def test_a_pools_labels_are_copies():
     assert (pool.labels("kmeans")["labels_test"] >= 0).all()
     with pytest.raises(ValueError, match="does not apply"):
         pool.labels("shared-values")                    # readings do not recur on the wall
+
+
+def test_nearest_label_answers_each_repeated_reading_as_the_tree_does():
+    from scipy.spatial import cKDTree
+
+    from smcbench.shortcuts.common import nearest_label
+    rng = np.random.default_rng(1)
+    for dims in (1, 3, 11):
+        ref = rng.integers(0, 4, (2000, dims)).astype(np.float64)      # many tied distances
+        labels = rng.integers(0, 9, len(ref))
+        for x in (rng.integers(0, 4, (20000, dims)).astype(np.float64),  # readings repeat
+                  rng.standard_normal((5000, dims))):                   # every one distinct
+            expected = labels[cKDTree(ref).query(x, k=1)[1]]
+            np.testing.assert_array_equal(nearest_label(ref, labels, x), expected)

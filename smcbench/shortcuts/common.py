@@ -77,10 +77,19 @@ def subsample(n: int, seed: int, size: int = SUBSAMPLE, tag: int = 0x5C07) -> np
 
 
 def nearest_label(ref: np.ndarray, ref_labels: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Label of the nearest reference row (KD-tree): extends a clustering to every reading."""
+    """Label of the nearest reference row (KD-tree): extends a clustering to every reading.
+
+    Each distinct row of ``x`` is looked up once (a discrete sensor repeats its readings, and a
+    KD-tree query in many dimensions is the slow part); a repeated row gets its first copy's
+    answer, the very one the tree gives it."""
     from scipy.spatial import cKDTree
-    _, idx = cKDTree(ref).query(x, k=1)
-    return np.asarray(ref_labels, np.int64)[idx]
+    x = np.ascontiguousarray(x)
+    if x.ndim != 2 or len(x) == 0:
+        _, idx = cKDTree(ref).query(x, k=1)
+        return np.asarray(ref_labels, np.int64)[idx]
+    _, first, inv = np.unique(row_keys(x), return_index=True, return_inverse=True)
+    _, idx = cKDTree(ref).query(x[first], k=1)
+    return np.asarray(ref_labels, np.int64)[np.asarray(idx)[inv.ravel()]]
 
 
 def row_keys(rows: np.ndarray) -> np.ndarray:
