@@ -5,6 +5,7 @@
     python benchmarks/bench_reproduce.py --datasets wall objects-noisy retina --seeds 0
     python benchmarks/bench_reproduce.py --datasets wall --no-precompute   # without the store
     python benchmarks/bench_reproduce.py --sample objects-noisy:0 wall:0   # cProfile, in-process
+    python benchmarks/bench_reproduce.py --from-records results/     # a finished run's profile
 
 It runs ``reproduce(force=True)`` into a temporary results folder (never ``results/``), with the
 instances in the usual data folder, and prints what the run measured itself:
@@ -21,7 +22,10 @@ instances in the usual data folder, and prints what the run measured itself:
 * the same per method and per dataset, and a projection to ``--project-seeds`` seeds (default 10)
   on ``--jobs`` workers.
 
-``--sample`` profiles one instance's baselines in this process with cProfile (no sandbox) and
+``--from-records DIR`` prints the same profile from records already written (the committed
+``results/`` of the last full run: its per-method and per-dataset seconds, without running
+anything; the reproduce methods only, not the submissions).  ``--sample`` profiles one
+instance's baselines in this process with cProfile (no sandbox) and
 prints the functions with the most own time.  Not a timed test: numbers depend on the machine and
 its load (CPU seconds are given beside wall seconds where the run measured them).
 """
@@ -142,6 +146,24 @@ def sample(targets: list[str], top: int) -> None:
                 pstats.Stats(pr).sort_stats("tottime").print_stats(top)
 
 
+def from_records(root: Path, jobs: int, project_seeds: int,
+                 methods: list[str] | None = None) -> int:
+    """Print the profile of the records under ``root`` made by ``smcbench reproduce`` (the
+    reference rows and ``methods``, default the reproduce baselines); 1 if there are none."""
+    if not root.is_dir():
+        print(f"--from-records {root}: not a folder", file=sys.stderr)
+        return 1
+    from smcbench.reproduce import BASELINES
+    wanted = set(methods if methods is not None else BASELINES)
+    recs = [r for r in _records(root) if r["method"].get("reference") or r["method"]["name"] in wanted]
+    if not recs:
+        print(f"--from-records {root}: no reproduce records there", file=sys.stderr)
+        return 1
+    print(f"{len(recs)} records of {root} (the run's own preparation is not in records)")
+    profile_records(recs, {}, jobs, project_seeds)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the --quick datasets (tiny sizes)")
@@ -156,7 +178,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sample", nargs="*", metavar="NAME:SEED",
                     help="cProfile the baselines on these instances in-process instead")
     ap.add_argument("--top", type=int, default=12)
+    ap.add_argument("--from-records", metavar="DIR", type=Path,
+                    help="print the profile of the records in DIR (e.g. results/) instead of running")
     args = ap.parse_args(argv)
+    if args.from_records is not None:
+        return from_records(args.from_records, args.jobs, args.project_seeds, args.methods)
     import logging
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
