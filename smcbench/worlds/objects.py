@@ -75,8 +75,9 @@ class Objects(World):
     test_coverage: float = 0.5
     n_queries: int = 10_000
     query_max_step: int = 6
-    #: a train patch enters the outcome alphabet if it recurs in this fraction of train scenes
-    vocabulary_min_scenes: float = 0.5
+    #: a train patch enters the outcome alphabet if it is read at this many distinct positions
+    #: (an object moves from scene to scene, the background stays where it is)
+    vocabulary_min_positions: int = 3
     #: the largest displacement of one motor command; 0 = jump anywhere (visit every position)
     max_step: int = 0
     #: standard deviation of Gaussian noise added to every sensor reading
@@ -103,7 +104,7 @@ class Objects(World):
             ("n_queries", self.n_queries >= 1),
             ("query_max_step", self.query_max_step >= self.sensor_size
              and self.query_max_step % st == 0),
-            ("vocabulary_min_scenes", 0 < self.vocabulary_min_scenes <= 1),
+            ("vocabulary_min_positions", self.vocabulary_min_positions >= 2),
             ("max_step", 0 <= self.max_step < self.grid and self.max_step % st == 0),
             ("noise_sd", self.noise_sd >= 0),
             ("outcome_tolerance", self.outcome_tolerance >= 0),
@@ -268,18 +269,25 @@ class Objects(World):
         return Rollout(obs=obs, truth=truth, episode_truth=episode_truth)
 
     def vocabulary(self, train: Rollout) -> np.ndarray:
-        """Train patches that recur in at least ``vocabulary_min_scenes`` of the train scenes.
+        """Train patches read at ``vocabulary_min_positions`` or more distinct sensor positions.
 
-        Computed from observations only (patch values and episode ids), so methods could derive
-        it themselves; in practice these are the objects' inner patches.  With sensor noise the
-        simulator's noiseless readings are used, and the alphabet holds the clean patches.
+        Each scene places the objects anew while a background stays where it is until it is
+        redrawn, so a patch seen at several positions is an object's; counting positions, not
+        the share of scenes a patch appears in, keeps every object tile when each scene is
+        explored only in part (a local walk sees a given tile in a minority of scenes; only the
+        pool tiles every object holds would pass a share-of-scenes rule).  Computed from
+        observations only (patch values and motor positions), so methods could derive it
+        themselves.  With sensor noise the simulator's noiseless readings are used, and the
+        alphabet holds the clean patches.
         """
         sensor = train.truth.get("clean_sensor", train.obs["sensor"])
-        episode = train.obs["episode"]
+        motor = np.asarray(train.obs["motor"], np.int64)
+        position = motor[:, 1] * self.grid + motor[:, 0]
         uniq, inverse = np.unique(_rows_as_void(sensor), return_inverse=True)
-        pairs = np.unique(inverse.astype(np.int64) * (episode.max() + 1) + episode)
-        n_scenes = np.bincount(pairs // (episode.max() + 1), minlength=len(uniq))
-        keep = n_scenes >= self.vocabulary_min_scenes * (episode.max() + 1)
+        inverse = inverse.ravel().astype(np.int64)
+        pairs = np.unique(inverse * self.grid ** 2 + position)
+        n_positions = np.bincount(pairs // self.grid ** 2, minlength=len(uniq))
+        keep = n_positions >= self.vocabulary_min_positions
         first = np.zeros(len(uniq), dtype=np.int64)
         first[inverse[::-1]] = np.arange(len(inverse))[::-1]     # first occurrence of each patch
         return sensor[np.sort(first[keep])]
