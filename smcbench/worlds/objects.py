@@ -84,6 +84,10 @@ class Objects(World):
     noise_sd: float = 0.0
     #: a reading matches an outcome patch within this Euclidean distance (0 = exact identity)
     outcome_tolerance: float = 0.0
+    #: the implied predictor's context is the move and the patch read before it, so that a
+    #: label gains only what the reading cannot say (which object holds a shared tile); needed
+    #: where train moves are dense enough to learn each tile's neighbours (a local walk)
+    context_reading: bool = False
 
     def validate(self) -> None:
         s, o, k, st = self.grid, self.object_size, self.sensor_size, self.stride
@@ -436,8 +440,16 @@ class Objects(World):
                           info: dict | None = None) -> np.ndarray:
         """"Which patch of this object after moving by dM from here?" from where the same move,
         observed on train from the same contingency and landing on an object (as every query
-        does), led (context: the move; a move seen rarely
-        backs off to the contingency's own outcomes)."""
+        does), led (context: the move; a move seen rarely backs off to the contingency's own
+        outcomes).
+
+        With ``context_reading`` the context is the move and the start's patch (its index in
+        the alphabet, ``len(vocab)`` for any other reading).  A walk that repeats each small
+        move from each tile many times lets the finest labelling, one group per tile, predict
+        every outcome exactly on a move-only context, so there a label that says where on an
+        object the sensor is beats the one that says which object it is.  Given the reading,
+        a label adds only what the reading cannot say: which object holds a tile the objects
+        share; a label that is a function of the reading gains nothing."""
         i, j = train.transitions()
         size = np.abs(train.command[j]).max(axis=1)
         keep = (size >= self.sensor_size) & (size <= self.query_max_step)
@@ -447,10 +459,16 @@ class Objects(World):
         lab = np.asarray(outputs["labels_train"])
         onto = outcome < len(vocab)          # as the queries: moves that land on an object
         i, j, outcome = i[onto], j[onto], outcome[onto]
+        train_ctx, query_ctx = self.move_context(train.command[j]), self.move_context(queries.target)
+        if self.context_reading:
+            n_moves = (2 * self.query_max_step + 1) ** 2
+            train_ctx = train_ctx + n_moves * outcome_index(vocab, train.sensor[i],
+                                                            self.outcome_tolerance)
+            query_ctx = query_ctx + n_moves * outcome_index(vocab, test.sensor[queries.step],
+                                                            self.outcome_tolerance)
         return implied_log_proba(
-            lab[i], self.move_context(train.command[j]), outcome,
-            np.asarray(outputs["labels_test"])[queries.step], self.move_context(queries.target),
-            answers, queries.n_outcomes, alpha, info, backoff=True)
+            lab[i], train_ctx, outcome, np.asarray(outputs["labels_test"])[queries.step],
+            query_ctx, answers, queries.n_outcomes, alpha, info, backoff=True)
 
     def move_context(self, move: np.ndarray) -> np.ndarray:
         """The implied predictor's context of a displacement (dx, dy) with both components in
