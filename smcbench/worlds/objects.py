@@ -88,6 +88,9 @@ class Objects(World):
     #: label gains only what the reading cannot say (which object holds a shared tile); needed
     #: where train moves are dense enough to learn each tile's neighbours (a local walk)
     context_reading: bool = False
+    #: queries start only on tiles several objects hold, the readings whose outcome the reading
+    #: alone does not give (with ``context_reading`` every other query scores 0 for any label)
+    query_shared_starts: bool = False
 
     def validate(self) -> None:
         s, o, k, st = self.grid, self.object_size, self.sensor_size, self.stride
@@ -112,6 +115,7 @@ class Objects(World):
             ("max_step", 0 <= self.max_step < self.grid and self.max_step % st == 0),
             ("noise_sd", self.noise_sd >= 0),
             ("outcome_tolerance", self.outcome_tolerance >= 0),
+            ("query_shared_starts", not self.query_shared_starts or self.n_shared > 0),
         ]
         for key, ok in checks:
             if not ok:
@@ -329,6 +333,9 @@ class Objects(World):
         # starts: steps near the cut that read an object's patch (one of the outcomes)
         clean = probe.truth.get("clean_sensor", probe.obs["sensor"])
         near &= _lookup(vocab, clean) < len(vocab)
+        if self.query_shared_starts:
+            shared = self.shared_patches(setup)
+            near &= _lookup(shared, clean) < len(shared)
         if not near.any():
             raise ValueError("world 'objects': no probe step reads an object near the cut; "
                              "parameter 'grid' is too small for the objects (or 'n_queries' too "
@@ -360,6 +367,13 @@ class Objects(World):
         inputs = {"step": (test.n_steps + step).astype(np.int64),
                   "target": (st * delta).astype(np.float64), "outcomes": vocab}
         return QuerySet(inputs=inputs, answers={"outcome": answer}, probe=probe)
+
+    def shared_patches(self, setup: Mapping[str, np.ndarray]) -> np.ndarray:
+        """The readings (noiseless) of the tiles that more than one object holds: the pool's."""
+        o = self.object_size
+        table, offsets = self.object_patches(
+            self.quantise(np.asarray(setup["textures"], np.float32).reshape(-1, o, o)))
+        return table[(offsets[:, :, 0] >= 0).sum(axis=1) > 1]
 
     def probe_scenes(self, setup: Mapping[str, np.ndarray], first: int, n_probe: int,
                      rng: np.random.Generator
