@@ -4,7 +4,8 @@ telling the objects apart, not knowing where on an object the sensor is.
 Two things made it reward the latter: an outcome alphabet of the patches recurring in half the
 train scenes (a local walk sees a given tile in a minority of scenes, so only the pool tiles
 every object holds were left) and a move-only context (with one-lattice-step moves repeated
-from every tile, one group per tile predicts each outcome exactly).
+from every tile, one group per tile predicts each outcome exactly).  Given the reading, only
+queries from a tile several objects hold can tell labellings apart, so the queries start there.
 """
 import numpy as np
 import pytest
@@ -50,10 +51,28 @@ def local() -> Instance:
     return _instance()
 
 
-def test_the_spec_asks_for_the_reading_in_the_context():
+def test_the_spec_asks_for_the_reading_in_the_context_and_shared_starts():
     w = resolve("objects-local").make_world(0)
-    assert w.max_step == 3 and w.context_reading
-    assert not resolve("objects").make_world(0).context_reading
+    assert w.max_step == 3 and w.context_reading and w.query_shared_starts
+    standard = resolve("objects").make_world(0)
+    assert not standard.context_reading and not standard.query_shared_starts
+
+
+def test_every_query_starts_on_a_tile_several_objects_hold(local):
+    w, test = local.world, local.test
+    textures = np.asarray(local.train_truth.setup["textures"]).reshape(-1, w.object_size,
+                                                                       w.object_size)
+    tiles, offsets = w.object_patches(w.quantise(textures))
+    holders = {r.tobytes(): n for r, n in zip(np.ascontiguousarray(tiles),
+                                             (offsets[:, :, 0] >= 0).sum(axis=1))}
+    starts = np.ascontiguousarray(test.sensor[local.queries.step])
+    assert len(starts) == LOCAL["n_queries"]
+    assert all(holders.get(r.tobytes(), 0) > 1 for r in starts)
+
+
+def test_shared_starts_need_a_pool():
+    with pytest.raises(ValueError, match="'query_shared_starts'"):
+        Objects.from_params({"query_shared_starts": True, "shared_tiles": 0.0})
 
 
 def test_a_local_walk_keeps_every_object_tile_in_the_alphabet_and_no_background(local):
@@ -84,13 +103,12 @@ def test_the_alphabet_counts_positions_not_scenes():
 
 def test_given_the_reading_only_which_object_earns_bits(local):
     bits = {name: _bits(local, out) for name, out in _outputs(local).items()}
-    assert bits["truth"] > 0.1
+    assert bits["truth"] > 0.8
     # a labelling that is a function of the reading adds nothing to the reading
     assert bits["state-majority"] < 0.02 and bits["tile"] < 0.02
-    assert bits["truth"] > bits["state-majority"] + 0.1
 
 
 def test_without_the_reading_where_on_an_object_beats_which_object():
     inst = _instance(context_reading=False)
     bits = {name: _bits(inst, out) for name, out in _outputs(inst).items()}
-    assert bits["tile"] > bits["truth"] + 1.0
+    assert bits["tile"] > bits["truth"] + 2.0
