@@ -75,14 +75,22 @@ class Objects(World):
     test_coverage: float = 0.5
     n_queries: int = 10_000
     query_max_step: int = 6
-    #: a train patch enters the outcome alphabet if it recurs in this fraction of train scenes
-    vocabulary_min_scenes: float = 0.5
+    #: a train patch enters the outcome alphabet if it is read at this many distinct positions
+    #: (an object moves from scene to scene, the background stays where it is)
+    vocabulary_min_positions: int = 3
     #: the largest displacement of one motor command; 0 = jump anywhere (visit every position)
     max_step: int = 0
     #: standard deviation of Gaussian noise added to every sensor reading
     noise_sd: float = 0.0
     #: a reading matches an outcome patch within this Euclidean distance (0 = exact identity)
     outcome_tolerance: float = 0.0
+    #: the implied predictor's context is the move and the patch read before it, so that a
+    #: label gains only what the reading cannot say (which object holds a shared tile); needed
+    #: where train moves are dense enough to learn each tile's neighbours (a local walk)
+    context_reading: bool = False
+    #: queries start only on tiles several objects hold, the readings whose outcome the reading
+    #: alone does not give (with ``context_reading`` every other query scores 0 for any label)
+    query_shared_starts: bool = False
 
     def validate(self) -> None:
         s, o, k, st = self.grid, self.object_size, self.sensor_size, self.stride
@@ -103,10 +111,11 @@ class Objects(World):
             ("n_queries", self.n_queries >= 1),
             ("query_max_step", self.query_max_step >= self.sensor_size
              and self.query_max_step % st == 0),
-            ("vocabulary_min_scenes", 0 < self.vocabulary_min_scenes <= 1),
+            ("vocabulary_min_positions", self.vocabulary_min_positions >= 2),
             ("max_step", 0 <= self.max_step < self.grid and self.max_step % st == 0),
             ("noise_sd", self.noise_sd >= 0),
             ("outcome_tolerance", self.outcome_tolerance >= 0),
+            ("query_shared_starts", not self.query_shared_starts or self.n_shared > 0),
         ]
         for key, ok in checks:
             if not ok:
@@ -268,18 +277,25 @@ class Objects(World):
         return Rollout(obs=obs, truth=truth, episode_truth=episode_truth)
 
     def vocabulary(self, train: Rollout) -> np.ndarray:
-        """Train patches that recur in at least ``vocabulary_min_scenes`` of the train scenes.
+        """Train patches read at ``vocabulary_min_positions`` or more distinct sensor positions.
 
-        Computed from observations only (patch values and episode ids), so methods could derive
-        it themselves; in practice these are the objects' inner patches.  With sensor noise the
-        simulator's noiseless readings are used, and the alphabet holds the clean patches.
+        Each scene places the objects anew while a background stays where it is until it is
+        redrawn, so a patch seen at several positions is an object's; counting positions, not
+        the share of scenes a patch appears in, keeps every object tile when each scene is
+        explored only in part (a local walk sees a given tile in a minority of scenes; only the
+        pool tiles every object holds would pass a share-of-scenes rule).  Computed from
+        observations only (patch values and motor positions), so methods could derive it
+        themselves.  With sensor noise the simulator's noiseless readings are used, and the
+        alphabet holds the clean patches.
         """
         sensor = train.truth.get("clean_sensor", train.obs["sensor"])
-        episode = train.obs["episode"]
+        motor = np.asarray(train.obs["motor"], np.int64)
+        position = motor[:, 1] * self.grid + motor[:, 0]
         uniq, inverse = np.unique(_rows_as_void(sensor), return_inverse=True)
-        pairs = np.unique(inverse.astype(np.int64) * (episode.max() + 1) + episode)
-        n_scenes = np.bincount(pairs // (episode.max() + 1), minlength=len(uniq))
-        keep = n_scenes >= self.vocabulary_min_scenes * (episode.max() + 1)
+        inverse = inverse.ravel().astype(np.int64)
+        pairs = np.unique(inverse * self.grid ** 2 + position)
+        n_positions = np.bincount(pairs // self.grid ** 2, minlength=len(uniq))
+        keep = n_positions >= self.vocabulary_min_positions
         first = np.zeros(len(uniq), dtype=np.int64)
         first[inverse[::-1]] = np.arange(len(inverse))[::-1]     # first occurrence of each patch
         return sensor[np.sort(first[keep])]
@@ -317,6 +333,9 @@ class Objects(World):
         # starts: steps near the cut that read an object's patch (one of the outcomes)
         clean = probe.truth.get("clean_sensor", probe.obs["sensor"])
         near &= _lookup(vocab, clean) < len(vocab)
+        if self.query_shared_starts:
+            shared = self.shared_patches(setup)
+            near &= _lookup(shared, clean) < len(shared)
         if not near.any():
             raise ValueError("world 'objects': no probe step reads an object near the cut; "
                              "parameter 'grid' is too small for the objects (or 'n_queries' too "
@@ -348,6 +367,13 @@ class Objects(World):
         inputs = {"step": (test.n_steps + step).astype(np.int64),
                   "target": (st * delta).astype(np.float64), "outcomes": vocab}
         return QuerySet(inputs=inputs, answers={"outcome": answer}, probe=probe)
+
+    def shared_patches(self, setup: Mapping[str, np.ndarray]) -> np.ndarray:
+        """The readings (noiseless) of the tiles that more than one object holds: the pool's."""
+        o = self.object_size
+        table, offsets = self.object_patches(
+            self.quantise(np.asarray(setup["textures"], np.float32).reshape(-1, o, o)))
+        return table[(offsets[:, :, 0] >= 0).sum(axis=1) > 1]
 
     def probe_scenes(self, setup: Mapping[str, np.ndarray], first: int, n_probe: int,
                      rng: np.random.Generator
@@ -428,8 +454,16 @@ class Objects(World):
                           info: dict | None = None) -> np.ndarray:
         """"Which patch of this object after moving by dM from here?" from where the same move,
         observed on train from the same contingency and landing on an object (as every query
-        does), led (context: the move; a move seen rarely
-        backs off to the contingency's own outcomes)."""
+        does), led (context: the move; a move seen rarely backs off to the contingency's own
+        outcomes).
+
+        With ``context_reading`` the context is the move and the start's patch (its index in
+        the alphabet, ``len(vocab)`` for any other reading).  A walk that repeats each small
+        move from each tile many times lets the finest labelling, one group per tile, predict
+        every outcome exactly on a move-only context, so there a label that says where on an
+        object the sensor is beats the one that says which object it is.  Given the reading,
+        a label adds only what the reading cannot say: which object holds a tile the objects
+        share; a label that is a function of the reading gains nothing."""
         i, j = train.transitions()
         size = np.abs(train.command[j]).max(axis=1)
         keep = (size >= self.sensor_size) & (size <= self.query_max_step)
@@ -439,10 +473,16 @@ class Objects(World):
         lab = np.asarray(outputs["labels_train"])
         onto = outcome < len(vocab)          # as the queries: moves that land on an object
         i, j, outcome = i[onto], j[onto], outcome[onto]
+        train_ctx, query_ctx = self.move_context(train.command[j]), self.move_context(queries.target)
+        if self.context_reading:
+            n_moves = (2 * self.query_max_step + 1) ** 2
+            train_ctx = train_ctx + n_moves * outcome_index(vocab, train.sensor[i],
+                                                            self.outcome_tolerance)
+            query_ctx = query_ctx + n_moves * outcome_index(vocab, test.sensor[queries.step],
+                                                            self.outcome_tolerance)
         return implied_log_proba(
-            lab[i], self.move_context(train.command[j]), outcome,
-            np.asarray(outputs["labels_test"])[queries.step], self.move_context(queries.target),
-            answers, queries.n_outcomes, alpha, info, backoff=True)
+            lab[i], train_ctx, outcome, np.asarray(outputs["labels_test"])[queries.step],
+            query_ctx, answers, queries.n_outcomes, alpha, info, backoff=True)
 
     def move_context(self, move: np.ndarray) -> np.ndarray:
         """The implied predictor's context of a displacement (dx, dy) with both components in
