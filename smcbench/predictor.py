@@ -14,7 +14,10 @@ only:
   object, grouped by the contingency of the starting step, with the move itself as context;
   outcome = the index of the patch reached in the query alphabet.  A query "which object patch
   after moving by dM from here?" is answered by where the same move from the same contingency
-  led (backing off to the contingency's outcomes where the move was rarely seen);
+  led (backing off to the contingency's outcomes where the move was rarely seen); where the
+  world sets ``context_reading`` (objects-local) the context is the move and the patch read
+  before it, so a label gains only what the reading cannot say (which object holds a tile that
+  several objects share);
 * retina: the method's visual-field map replaces the partition: the code of field b after
   saccade q is predicted from the code, before it, of the field the map names as its source.
 
