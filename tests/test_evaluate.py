@@ -251,6 +251,12 @@ def test_evaluate_refuses_the_former_oracle_row_naming_its_new_name(capsys):
     assert "reference '@oracle' is now '@state-majority'" in err and "not a bound" in err
 
 
+def test_evaluate_refuses_a_mistyped_reference_row_listing_the_rows(capsys):
+    code, _, err = run_main(capsys, "evaluate", "--method", "@truht", "--dataset", "wall")
+    assert code == 1 and err.count("\n") == 1
+    assert "unknown reference row '@truht'" in err and "@truth" in err and "@shortcut-static" in err
+
+
 def test_evaluate_resumes_keeping_current_records(tmp_path, caplog):
     """A rerun keeps the records made by the same code on the same data and parameters (not
     rewritten), runs what is missing, and ``force`` redoes them all."""

@@ -45,10 +45,13 @@ CHANCE_STREAM = 0xC4A2CE
 
 def check_reference_name(name: str) -> None:
     """Refuse a reference row's former name with a one-line :class:`MethodError` naming the row
-    that replaced it (``@oracle`` was not an upper bound, so it is no longer called one)."""
+    that replaced it (``@oracle`` was not an upper bound, so it is no longer called one), and an
+    unknown ``@`` name with the list of the rows there are."""
     if name in RENAMED:
         raise MethodError(f"reference {name!r} is now {RENAMED[name]!r} (the baselines' "
                           f"discretisation labelled by majority vote with the truth; not a bound)")
+    if name.startswith("@") and name not in REFERENCES:
+        raise MethodError(f"unknown reference row {name!r} (known: {', '.join(REFERENCES)})")
 
 
 def reference_outputs(name: str, inst: Instance, seed: int,
