@@ -542,8 +542,23 @@ def _list(items: list[str], most: int = 4) -> str:
     return ", ".join(items[:most]) + f" and {len(items) - most} more"
 
 
-def summary_tables(sections: list[Section]) -> tuple[list[str], list[str], list[str]]:
-    """The summary (entries ranked in every table), the incomplete entries, their warnings.
+@dataclass(frozen=True)
+class SummaryEntry:
+    """One entry of the summary: its row title, the mean of its shared ranks over the tables it
+    is ranked in, the number of those tables where it is in the best group, and their number."""
+
+    title: str
+    mean_rank: float
+    best: int
+    tables: int
+    #: one of its rows (its label, parameters and marks, for other renderings)
+    row: Row
+
+
+def summary_entries(sections: list[Section]
+                    ) -> tuple[list[SummaryEntry], list[tuple[str, dict[int, Row], str]], int]:
+    """The entries ranked in every table (best first), the incomplete ones (title, its rows by
+    table, what it lacks) and the number of tables.
 
     An entry is a row title (method, hyper-parameters, verified or not).  It is incomplete when
     a table with other methods has no row of it, or its row there lacks seeds; it is then
@@ -560,30 +575,32 @@ def summary_tables(sections: list[Section]) -> tuple[list[str], list[str], list[
                  for i, r in sorted(where.items()) if r in tables[i].incomplete]
         missing = [f"{t.name} {t.track}" for i, t in enumerate(tables) if i not in where]
         if not short and not missing:
-            complete.append(title)
+            ranks = [tables[i].ranked[r].rank for i, r in where.items()]
+            best = sum(tables[i].ranked[r].best_group for i, r in where.items())
+            complete.append(SummaryEntry(title, float(np.mean(ranks)), best, len(ranks),
+                                         next(iter(where.values()))))
             continue
         what = short + ([f"no record in {len(missing)} of {len(tables)} tables: "
                          f"{_list(missing)}"] if missing else [])
         lacking.append((title, where, "; ".join(what)))
+    complete.sort(key=lambda e: (round(e.mean_rank, 2), -e.best, e.title))
+    return complete, sorted(lacking, key=lambda x: x[0]), len(tables)
+
+
+def summary_tables(sections: list[Section]) -> tuple[list[str], list[str], list[str]]:
+    """The summary (entries ranked in every table), the incomplete entries, their warnings,
+    as markdown lines (:func:`summary_entries`)."""
+    complete, lacking, n = summary_entries(sections)
     summary, incomplete, warnings = [], [], []
     if complete:
-        n = len(tables)
         summary = ["| method | mean shared rank | columns best (of " f"{n}) | sections |",
                    "|---|---|---|---|"]
-        stats_of = {}
-        for title in complete:
-            where = rows[title]
-            ranks = [tables[i].ranked[r].rank for i, r in where.items()]
-            best = sum(tables[i].ranked[r].best_group for i, r in where.items())
-            stats_of[title] = (float(np.mean(ranks)), best, len(ranks))
-        for title in sorted(complete, key=lambda t: (round(stats_of[t][0], 2), -stats_of[t][1],
-                                                     t)):
-            mean, best, k = stats_of[title]
-            summary.append(f"| {title} | {mean:.2f} | {best} | {k} |")
+        summary += [f"| {e.title} | {e.mean_rank:.2f} | {e.best} | {e.tables} |"
+                    for e in complete]
     if lacking:
         incomplete = ["| method | tables | missing |", "|---|---|---|"]
-        for title, where, what in sorted(lacking, key=lambda x: x[0]):
-            incomplete.append(f"| {title} | {len(where)} of {len(tables)} | {md_cell(what)} |")
+        for title, where, what in lacking:
+            incomplete.append(f"| {title} | {len(where)} of {n} | {md_cell(what)} |")
             some = next(iter(where.values()))
             params = ", ".join(f"{k}={v}" for k, v in sorted(some.params.items()))
             label = md_cell(some.label + (f" ({params})" if params else "")

@@ -39,7 +39,7 @@ from .evaluation.references import REFERENCES
 from .leaderboard import (BASELINE_ORDER, BEST_MARK, DIGITS, HEADLINE, HEADLINE_TRACK,
                           PREDICTION_ONLY, STATS_TEXT, UNSIGNED_PRIVATE_MARK, VERIFIED_MARK,
                           LeaderboardError, Row, Section, board, headline_grid, md_cell,
-                          section_cells, section_head)
+                          section_cells, section_head, summary_entries)
 from .records import Record, slug
 from .spec import DatasetSpec, resolve, standard_names
 from .statistics import t_interval
@@ -426,8 +426,14 @@ def site_files(records: Iterable[Record | dict], figures: Path | None = None,
                                                  **context)
         files[path] = text.encode()
 
+    ranked = [s for s in sections if not WORLDS[s.world].recorded]
+    summary, lacking, n_tables = summary_entries(ranked)
     page("index.html", "index.html", title="smcbench leaderboard",
          headline=_headline_table(recs, verified, sections, certs) if recs else None,
+         summary=[(MethodCell.of(e.row, ""), e) for e in summary],
+         incomplete=[(MethodCell.of(next(iter(where.values())), ""), len(where), what)
+                     for _, where, what in lacking],
+         n_tables=n_tables,
          certs=certs, certification_text=CERTIFICATION_TEXT, stats=STATS_TEXT,
          tables=[_section_table(s, cells, "", True) for s in sections], tracks=TRACKS)
     for name in names:

@@ -48,7 +48,7 @@ import json
 import pytest
 
 from smcbench.certification import mark
-from smcbench.leaderboard import board, headline, load_records, section_table
+from smcbench.leaderboard import board, headline, load_records, section_table, summary_tables
 from smcbench.records import seal
 from smcbench.site import GENERATOR, build_site, method_page, site_files
 
@@ -129,6 +129,21 @@ def test_every_table_of_the_site_prints_the_leaderboards_ranks_p_values_and_inte
             assert g[:1] + g[2:] == w[:1] + w[2:], sec.heading     # all but the method's cell
     ranks = {row[0] for k, t in tables.items() if k and k.startswith("table-") for row in t[1:]}
     assert {"1=", "ref"} <= ranks                                  # shared ranks, references
+
+
+def test_the_site_summary_prints_the_leaderboards_mean_ranks_and_incomplete_entries(committed):
+    recs, files = committed
+    _, sections, _ = board(recs)
+    summary, incomplete, _ = summary_tables(sections)
+    tables = _parse(files["index.html"]).rows
+    got = tables["summary-table"][1:]
+    want = [[c.strip() for c in line.strip("|").split(" | ")] for line in summary[2:]]
+    assert want and len(got) == len(want)
+    for g, w in zip(got, want):
+        assert g[1:] == w[1:] and w[0].startswith(f"[{g[0]}]")   # same order, ranks, counts
+    got = tables["incomplete-table"][1:]
+    assert len(got) == len(incomplete) - 2
+    assert [g[1] for g in got] == [line.strip("|").split(" | ")[1] for line in incomplete[2:]]
 
 
 def test_every_headline_cell_links_to_its_per_seed_values(committed):
