@@ -111,7 +111,8 @@ def test_the_site_headline_prints_the_leaderboards_cells_and_certification(commi
     assert len(rows) == len(md) + 1                         # + the header row
     for got, want in zip(rows[1:], md):
         assert got[1:] == want[1:]                          # every interval, ◆, †, the marks
-        assert want[0].strip("*").replace("\\", "") == got[0]
+        # the site spells the verified mark out ("✓ verified"), the markdown prints "✓"
+        assert want[0].strip("*").replace("\\", "") == got[0].replace("✓ verified", "✓")
     assert rows[-1][0] == "certification" and mark(certs["objects"]) in rows[-1]
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from smcbench.leaderboard import load_records
+from smcbench.leaderboard import board, load_records
 from smcbench.site import build_site, method_page
 
 from conftest import ROOT
@@ -136,7 +136,10 @@ def test_the_site_sorts_filters_and_links_in_a_real_browser(browser, site):
     refs = d.find_element(By.ID, "filter-references")
     refs.click()                                                 # hide the reference rows
     shown = _column(d, "headline-table", 0)
-    methods = {r["method"]["label"] for _, r in load_records(ROOT / "results")
+    recs = [r for _, r in load_records(ROOT / "results")]
+    verified = board(recs)[0]
+    # one row per method and kind of record: a verified (signed private-seed) row apart
+    methods = {r["method"]["label"] + (" ✓ verified" if verified(r) else "") for r in recs
                if not r["method"]["name"].startswith("@")}
     assert sorted(shown) == sorted(methods) and {"spectral", "StickyHMM"} <= set(shown)
     refs.click()
@@ -171,7 +174,6 @@ def test_the_site_sorts_filters_and_links_in_a_real_browser(browser, site):
 
     d.get((site / "datasets" / "objects.html").as_uri())
     from smcbench.certification import mark
-    from smcbench.leaderboard import board
     want = mark(board([r for _, r in load_records(ROOT / "results")])[2]["objects"])
     assert want in d.find_element(By.CSS_SELECTOR, "#certification h2").text
     d.get((site / method_page("spectral")).as_uri())
