@@ -16,9 +16,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
-#: the file that marks a folder as a dataset instance, and the world of an imported one
+#: the file that marks a folder as a dataset instance
 MANIFEST = "manifest.json"
-RECORDED = "recorded"
 
 
 class OutputError(ValueError):
@@ -45,7 +44,8 @@ def check_out(out: Path) -> None:
         world = json.loads((out / MANIFEST).read_text())["spec"]["world"]
     except (ValueError, KeyError, TypeError, OSError):
         world = None
-    if world != RECORDED:
+    from ..worlds import WORLDS
+    if not (isinstance(world, str) and world in WORLDS and WORLDS[world].recorded):
         raise OutputError(f"{out}: --out is a dataset folder of world {world!r}, not an earlier "
                           f"import; give a new or empty folder")
 
