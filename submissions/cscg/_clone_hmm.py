@@ -9,15 +9,84 @@ CSCG) and normalises the rows of each ``(x, a)`` group together.
 Baum-Welch is restricted to the clones of each step's observation: the forward and backward
 recursions are sequential in time but run over all episodes at once (one ``C``-vector per
 episode and step, scaled to sum 1); the expected transition counts are then accumulated for
-all steps in one sparse product per chunk of time.
+all steps in one pass.  Both are loops over episodes, time and clones compiled by numba
+(``bench_forward.py`` measures them against the numpy recursion, a Python loop over time
+vectorised over episodes: 24x faster on the wall's shape).
 """
 from __future__ import annotations
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 
-#: steps of the expected-count accumulation done at once (bounds the ``(n, C, C)`` buffer)
-CHUNK_STEPS = 4096
+
+@numba.njit(cache=False)
+def _forward_backward(blocks, ids, valid):
+    """Forward and backward messages per episode, each scaled to sum 1 at every step; the
+    log-likelihood is the sum of the forward scales at the valid steps."""
+    n_ep, n_t = valid.shape
+    C = blocks.shape[1]
+    alpha = np.empty((n_ep, n_t, C))
+    beta = np.empty((n_ep, n_t, C))
+    loglik = 0.0
+    for e in range(n_ep):
+        for i in range(C):
+            alpha[e, 0, i] = 1.0 / C
+        for t in range(1, n_t):
+            b = ids[e, t - 1]
+            norm = 0.0
+            for j in range(C):
+                s = 0.0
+                for i in range(C):
+                    s += alpha[e, t - 1, i] * blocks[b, i, j]
+                alpha[e, t, j] = s
+                norm += s
+            norm = max(norm, 1e-300)
+            if valid[e, t]:
+                loglik += np.log(norm)
+            for j in range(C):
+                alpha[e, t, j] /= norm
+        for i in range(C):
+            beta[e, n_t - 1, i] = 1.0
+        for t in range(n_t - 2, -1, -1):
+            b = ids[e, t]
+            norm = 0.0
+            for i in range(C):
+                s = 0.0
+                for j in range(C):
+                    s += blocks[b, i, j] * beta[e, t + 1, j]
+                beta[e, t, i] = s
+                norm += s
+            norm = max(norm, 1e-300)
+            for i in range(C):
+                beta[e, t, i] /= norm
+    return alpha, beta, loglik
+
+
+@numba.njit(cache=False)
+def _expected_counts(blocks, ids, alpha, beta, n_triples):
+    """Posterior of each clone pair of each transition, summed per train triple (ids at or
+    above ``n_triples`` are backoff, uniform or identity blocks and are not counted)."""
+    n_ep, n_t1 = ids.shape
+    C = blocks.shape[1]
+    counts = np.zeros((n_triples, C, C))
+    xi = np.empty((C, C))
+    for e in range(n_ep):
+        for t in range(n_t1):
+            k = ids[e, t]
+            if k >= n_triples:
+                continue
+            total = 0.0
+            for i in range(C):
+                for j in range(C):
+                    v = alpha[e, t, i] * blocks[k, i, j] * beta[e, t + 1, j]
+                    xi[i, j] = v
+                    total += v
+            total = max(total, 1e-300)
+            for i in range(C):
+                for j in range(C):
+                    counts[k, i, j] += xi[i, j] / total
+    return counts
 
 
 def episode_layout(episode: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -99,45 +168,12 @@ class ClonedHMM:
                           valid: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """Scaled messages ``alpha, beta`` of shape ``(n_episodes, n_t, C)`` and the log-likelihood
         (of the clone sequence given the observations, under the uniform start)."""
-        n_ep, n_t = valid.shape
-        C = self.n_clones
-        alpha = np.empty((n_ep, n_t, C))
-        beta = np.empty((n_ep, n_t, C))
-        msg = np.full((n_ep, C), 1.0 / C)
-        alpha[:, 0] = msg
-        loglik = 0.0
-        for t in range(1, n_t):
-            msg = np.einsum("ei,eij->ej", msg, blocks[ids[:, t - 1]])
-            norm = msg.sum(axis=1, keepdims=True)
-            loglik += float(np.log(np.maximum(norm[valid[:, t]], 1e-300)).sum())
-            msg /= np.maximum(norm, 1e-300)
-            alpha[:, t] = msg
-        msg = np.ones((n_ep, C))
-        beta[:, n_t - 1] = msg
-        for t in range(n_t - 2, -1, -1):
-            msg = np.einsum("eij,ej->ei", blocks[ids[:, t]], msg)
-            msg /= np.maximum(msg.sum(axis=1, keepdims=True), 1e-300)
-            beta[:, t] = msg
-        return alpha, beta, loglik
+        return _forward_backward(blocks, np.ascontiguousarray(ids), np.ascontiguousarray(valid))
 
     def _expected_counts(self, blocks: np.ndarray, ids: np.ndarray, alpha: np.ndarray,
                          beta: np.ndarray, valid: np.ndarray) -> np.ndarray:
         """Sum over train steps of the posterior of each clone pair, per train triple."""
-        C, K = self.n_clones, self.n_triples_
-        counts = np.zeros((K, C * C))
-        flat_ids = ids.reshape(-1)
-        keep = flat_ids < K
-        a_flat = alpha[:, :-1].reshape(-1, C)
-        b_flat = beta[:, 1:].reshape(-1, C)
-        rows = np.flatnonzero(keep)
-        for start in range(0, len(rows), CHUNK_STEPS):
-            r = rows[start:start + CHUNK_STEPS]
-            k = flat_ids[r]
-            xi = a_flat[r, :, None] * blocks[k] * b_flat[r, None, :]
-            xi /= np.maximum(xi.sum(axis=(1, 2), keepdims=True), 1e-300)
-            onehot = sp.csr_matrix((np.ones(len(r)), (k, np.arange(len(r)))), shape=(K, len(r)))
-            counts += onehot @ xi.reshape(len(r), C * C)
-        return counts.reshape(K, C, C)
+        return _expected_counts(blocks, np.ascontiguousarray(ids), alpha, beta, self.n_triples_)
 
     # -- fit / posterior -------------------------------------------------------------------------
     def fit(self, x: np.ndarray, a: np.ndarray, episode: np.ndarray) -> "ClonedHMM":
