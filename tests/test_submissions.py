@@ -90,10 +90,23 @@ def test_sticky_hmm_finds_the_number_of_walls_by_the_map_equation():
     assert "k_rule must be 'infomap' or 'eigengap', got 'bic'" in bad["error"]["message"]
 
 
-def test_sticky_hmm_refuses_a_discrete_body_in_one_line():
-    rec = run(STICKY, "objects", OBJECTS)[0]
-    assert rec["status"] == "error"
-    assert "continuous body" in rec["error"]["message"]
+RETINA = {"train_scenes": 12, "test_scenes": 5, "saccades_per_scene": 30, "n_queries": 300}
+
+
+@pytest.mark.parametrize("method,dataset,overrides", [
+    (STICKY, "objects", OBJECTS), (STICKY, "retina", RETINA), (CSCG, "retina", RETINA)])
+def test_a_body_the_model_does_not_describe_runs_the_paper_pipeline_and_says_so(
+        method, dataset, overrides):
+    """StickyHMM models the wall's continuous body, CSCG no receptive fields: elsewhere each runs
+    the paper's pipeline (the graph submissions' ``_pipeline.py`` with the NJW step) and its
+    summary says so.  On the retina that pipeline is the spectral baseline's exactly."""
+    rec = run(method, dataset, overrides)[0]
+    assert rec["status"] == "ok", rec["error"]
+    assert rec["summary"]["model"] == "paper pipeline (fallback)", rec["summary"]
+    if dataset == "retina":
+        spectral = evaluate("spectral", dataset, seeds=[0], tracks=["known-k"],
+                            overrides=overrides, limits=LIMITS, command="test")[0]
+        assert rec["metrics"]["pixel_map_score"] == spectral["metrics"]["pixel_map_score"]
 
 
 def test_cscg_refuses_bad_hyper_parameters_naming_them():

@@ -74,9 +74,11 @@ def test_submission_beats_chance_on_a_small_wall(name):
     assert rec["summary"]["n_subgraphs" if name != "SlowFeatures" else "k"] == WALL["n_walls"]
 
 
-def test_the_shared_pipeline_copies_are_identical():
-    copies = sorted(SUBMISSIONS.glob("*/_pipeline.py"))
-    assert len(copies) >= 4
+@pytest.mark.parametrize("name,at_least", [("_pipeline.py", 7), ("_fallback.py", 2)])
+def test_the_shared_copies_are_identical(name, at_least):
+    """A submission folder holds all its code, so shared files are copies: byte for byte."""
+    copies = sorted(SUBMISSIONS.glob(f"*/{name}"))
+    assert len(copies) >= at_least
     assert len({c.read_bytes() for c in copies}) == 1, copies
 
 

@@ -18,7 +18,9 @@ mass among its clones (forward-backward over its episode).
   (a seeded subsample fits the codebook, so sensor noise is handled as on the clean world);
   actions = the displacement when no coordinate exceeds ``local_step``, else one "jump"
   action.  No ``predict_log_proba``: the evaluator scores the predictor the labels imply.
-* receptive fields (the retina): not modelled (a one-line error at ``fit``).
+* the retina (receptive fields, or pixels and command ids): not modelled; the submission runs the
+  paper's pipeline there (``_fallback.py``) and its ``summary_`` says ``"model": FALLBACK``:
+  those records are the paper's pipeline's numbers, not the CSCG's.
 """
 from __future__ import annotations
 
@@ -26,19 +28,10 @@ import numpy as np
 
 import smcbench
 from smcbench import graph, partition
-from smcbench.states import KMeansStates, sensorimotor_features
+from smcbench.states import KMeansStates, sensorimotor_features, sensorimotor_form
 
 from ._clone_hmm import ClonedHMM
-
-
-def body_form(description: dict) -> str:
-    """``"fields"`` (receptive fields listed), ``"continuous"`` (no command set), else
-    ``"patches"`` (discrete displacements between sensor positions)."""
-    if description.get("fields") is not None:
-        return "fields"
-    if description.get("commands") is None:
-        return "continuous"
-    return "patches"
+from ._fallback import FallbackMixin
 
 
 def decorrelation_lag(motor: np.ndarray, episode: np.ndarray, threshold: float,
@@ -54,7 +47,7 @@ def decorrelation_lag(motor: np.ndarray, episode: np.ndarray, threshold: float,
     return max_lag
 
 
-class CSCG:
+class CSCG(FallbackMixin):
     """Action-conditioned cloned HMM, EM-learned; contingencies = spectral groups of its clones.
 
     Hyper-parameters: ``n_symbols`` observation codes, ``n_clones`` clones per code,
@@ -120,10 +113,9 @@ class CSCG:
     def fit(self, obs: smcbench.Observations) -> "CSCG":
         """Discretise, learn the cloned HMM by EM, partition its clone graph."""
         self._check_params()
-        self.form_ = body_form(obs.description)
-        if self.form_ == "fields":
-            raise ValueError("CSCG does not model receptive fields (retina); use it on wall or "
-                             "objects datasets")
+        self.form_ = sensorimotor_form(obs.description)
+        if self._fit_fallback(obs, own_forms=("continuous", "patches")):
+            return self
         rng = np.random.default_rng(self.seed)
         if self.form_ == "continuous":
             self.codes_ = KMeansStates(self.n_symbols, seed=self.seed).fit(sensorimotor_features(obs))
@@ -150,6 +142,8 @@ class CSCG:
 
     def predict(self, obs: smcbench.Observations) -> np.ndarray:
         """Each step's contingency: the group of largest posterior mass among its clones."""
+        if self.fallback_model_ is not None:
+            return self.fallback_model_.predict(obs)
         sym, act = self._symbols(obs), self._actions(obs)
         self.last_groups_ = self._group_posterior(sym, self.hmm_.posterior(sym, act, obs.episode))
         self.last_obs_len_ = len(obs)

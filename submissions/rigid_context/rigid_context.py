@@ -23,7 +23,8 @@ that does not is a coincidence of placement.  So:
 
 Only the lattice (the command's step, from the train commands) and the motor range of the
 description are used; no label, no test truth.  Other bodies (wall, retina) fall back to the
-paper's pipeline unchanged.
+paper's pipeline unchanged, and the ``summary_`` says so (``"model": FALLBACK``): those
+records are the paper's pipeline's numbers, not this method's.
 """
 from __future__ import annotations
 
@@ -34,6 +35,9 @@ import smcbench
 from smcbench import graph, partition
 
 from ._pipeline import GraphPipeline
+
+#: the ``summary_["model"]`` of a run on a body without patches: the paper's pipeline ran
+FALLBACK = "paper pipeline (fallback)"
 
 
 def lattice_positions(obs: smcbench.Observations, stride: int) -> tuple[np.ndarray, np.ndarray]:
@@ -155,6 +159,7 @@ class RigidContext(GraphPipeline):
         """The pipeline's states and partition, then the train split's rigid pairs."""
         super().fit(obs)
         if self.form_ != "patches":
+            self.summary_ = {"model": FALLBACK, **self.summary_}
             return self
         nonzero = np.abs(np.asarray(obs.command, np.float64))
         nonzero = np.rint(nonzero[nonzero > 0]).astype(np.int64)
@@ -187,9 +192,9 @@ class RigidContext(GraphPipeline):
     def vote(self, obs: smcbench.Observations) -> tuple[np.ndarray, sp.csr_matrix]:
         """Each step's segment after ``n_rounds`` votes of its rigid neighbours in its scene,
         and the step-to-step rigid links of the split."""
-        labels = super().predict(obs)
-        m = len(labels)
         states = self.states_model_.transform(obs.sensor)
+        labels = graph.labels_from_partition(states, self.partition_, self.fallback_)
+        m = len(labels)
         q, side = lattice_positions(obs, self.stride_)
         n = self.states_model_.n_states
         rows, cols = [], []

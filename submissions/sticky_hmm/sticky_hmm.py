@@ -19,7 +19,10 @@ persists over time (a sticky transition matrix), so each step is labelled from i
    each episode.
 
 Only a continuous body (the wall) is modelled: on patches (objects) the sensor jumps between
-positions at every step, so nothing the HMM assumes holds; there ``fit`` raises a one-line error.
+positions at almost every step and on the retina every saccade changes what each sensor sees, so
+the contingency is not sticky and nothing the HMM assumes holds.  There the submission runs the
+paper's pipeline (``_fallback.py``) and its ``summary_`` says ``"model": FALLBACK``: those
+records are the paper's pipeline's numbers, not the sticky HMM's.
 """
 from __future__ import annotations
 
@@ -29,6 +32,8 @@ import scipy.sparse as sp
 import smcbench
 from smcbench import graph, partition
 from smcbench.states import KMeansStates, sensorimotor_features
+
+from ._fallback import FallbackMixin
 
 
 def lag_counts(states: np.ndarray, episode: np.ndarray, n_states: int, lag: int) -> sp.csr_matrix:
@@ -75,7 +80,7 @@ def episode_lengths(episode: np.ndarray) -> np.ndarray:
     return np.diff(np.r_[starts, len(episode)])
 
 
-class StickyHMM:
+class StickyHMM(FallbackMixin):
     """Sticky categorical HMM over k-means states, started from a lag-L spectral partition.
 
     Hyper-parameters: ``samples_per_state``, ``min_states``, ``max_states`` (the number of
@@ -108,6 +113,8 @@ class StickyHMM:
         from hmmlearn.hmm import CategoricalHMM
 
         self._check(obs)
+        if self._fit_fallback(obs, own_forms=("continuous",)):
+            return self
         episode = np.asarray(obs.episode)
         n = int(np.clip(len(obs) // self.samples_per_state, self.min_states, self.max_states))
         self.n_states_ = n
@@ -143,14 +150,12 @@ class StickyHMM:
 
     def predict(self, obs: smcbench.Observations) -> np.ndarray:
         """The Viterbi hidden state of each step, episode by episode."""
+        if self.fallback_model_ is not None:
+            return self.fallback_model_.predict(obs)
         s = self.states_model_.transform(sensorimotor_features(obs))
         return self.hmm_.predict(s[:, None], episode_lengths(np.asarray(obs.episode))).astype(np.int64)
 
     def _check(self, obs: smcbench.Observations) -> None:
-        d = obs.description
-        if d.get("fields") is not None or d.get("commands") is not None:
-            raise ValueError("StickyHMM models a continuous body (wall datasets); this body has "
-                             "a discrete command set")
         for name, low in (("samples_per_state", 1), ("min_states", 2), ("max_states", 2),
                           ("max_lag", 1), ("n_iter", 1), ("k_max", 2)):
             value = getattr(self, name)
