@@ -503,10 +503,15 @@ def _column_scores(records: list[Record], name: str, track: str,
     """(kind, label) -> seed -> score of the public-seed ok records of one column; kind is
     "ref" (a reference row), "base" (a paper baseline run as published: its entry-point name,
     no hyper-parameters) or "method" (label with hyper-parameters), so that no submission
-    can pass for a baseline or a ceiling by its label."""
+    can pass for a baseline or a ceiling by its label.  A run that fell back to another
+    pipeline (:func:`smcbench.leaderboard.fell_back`) is left out: its number is not its
+    method's."""
+    from .leaderboard import fell_back
     out: dict[tuple[str, str], dict[int, float]] = {}
     for r in records:
         if (r.dataset.name, r.track) != (name, track) or not r.ok or r.dataset.private:
+            continue
+        if fell_back(r) and not r.method.reference:
             continue
         value = r.metric(metric)
         if not isinstance(value, (int, float)):
@@ -588,8 +593,9 @@ WHAT_SOLVES_TEXT = (
     "95 % t interval over seeds (0: no better than the baseline, 1: at the ceiling, "
     "negative: worse than the baseline). Margin: method − baseline, paired by seed. "
     f"p (margin > {WIN_MARGIN:g}): the one-sided exact paired sign-flip p-value that the "
-    f"method beats the baseline by more than {WIN_MARGIN:g}. Computed from the records by "
-    "`smcbench leaderboard`; do not edit by hand.")
+    f"method beats the baseline by more than {WIN_MARGIN:g}. Runs in which a method fell "
+    "back to the paper's pipeline (‡ in the headline) are left out: their numbers are not the "
+    "method's. Computed from the records by `smcbench leaderboard`; do not edit by hand.")
 
 
 def _cell(iv: Interval | None, digits: int = 3, signed: bool = False) -> str:

@@ -160,6 +160,8 @@ DIGITS = 3
 #: the mark of a headline cell in its column's best group, and of one not ranked
 BEST_MARK = " ◆"
 UNRANKED_MARK = " †"
+#: a cell whose every run says its method ran another pipeline there (:func:`fell_back`)
+FALLBACK_MARK = " ‡"
 
 
 def _mean(vals):
@@ -225,6 +227,14 @@ def verifier(records: Iterable[dict], keys=None) -> Callable[[dict], bool]:
     return (lambda r: Record.from_dict(r).digest in ok) if ok else _never
 
 
+def fell_back(rec: Record) -> bool:
+    """Whether the method says, in its ``summary_["model"]``, that on this body it ran another
+    pipeline than its own (a value ending in ``"(fallback)"``, as a submission written for one
+    family of worlds does elsewhere): its number is that pipeline's, not its model's."""
+    model = (rec.raw.get("summary") or {}).get("model")
+    return isinstance(model, str) and model.endswith("(fallback)")
+
+
 class Row:
     """One method (name + hyper-parameters; public, private-seed, or verified) on one dataset
     and track."""
@@ -239,6 +249,8 @@ class Row:
         self.private = self.recs[0].dataset.private
         self.verified = verified
         self.key = key
+        #: every run of the row fell back to another pipeline (:func:`fell_back`)
+        self.fallback = bool(self.ok) and all(fell_back(r) for r in self.ok)
 
     def metric(self, key):
         return [r.metric(key) for r in self.ok]
@@ -262,9 +274,10 @@ class Row:
 
     def title(self) -> str:
         """:meth:`display` with what the row's records are: ✓ verified, or unsigned private."""
+        fallback = FALLBACK_MARK if self.fallback else ""
         if self.verified:
-            return self.display() + VERIFIED_MARK
-        return self.display() + (UNSIGNED_PRIVATE_MARK if self.private else "")
+            return self.display() + VERIFIED_MARK + fallback
+        return self.display() + (UNSIGNED_PRIVATE_MARK if self.private else "") + fallback
 
     def sort_key(self, world: str):
         """Order of the reference rows (they are never ranked): by score."""
@@ -426,7 +439,9 @@ HEADER = (
     "contingency). ✓ verified: "
     "records from `--private-seed` runs, each signed by a maintainer key listed in "
     "`smcbench/keys/maintainers.json`; private-seed records without such a signature are shown "
-    "as (private seed, unsigned).")
+    "as (private seed, unsigned). ‡: every run of the row says (its `summary_[\"model\"]` "
+    "ends in `(fallback)`) that the method's own model does not describe this body and that it "
+    "ran another pipeline there, the paper's: the number is that pipeline's, not the method's.")
 
 STATS_TEXT = (
     "How to read the numbers: every value is the mean over seeds ± the half-width of its 95 % "
@@ -614,7 +629,7 @@ def summary_tables(sections: list[Section]) -> tuple[list[str], list[str], list[
 class HeadlineCell:
     """One cell of the headline table: the row it shows, its mean ± 95 % interval over seeds
     (``interval``; ``text`` as printed) and its mark (:data:`BEST_MARK`, :data:`UNRANKED_MARK`
-    or none)."""
+    or none, then :data:`FALLBACK_MARK` where the row fell back to another pipeline)."""
 
     row: Row
     interval: Interval | None
@@ -692,6 +707,7 @@ def headline_grid(records: list[dict], verified: Callable[[dict], bool] = _never
             vals = row.metric(sec.metric)
             mark_ = (BEST_MARK if sec.best_group(row) else
                      UNRANKED_MARK if not row.reference and row not in sec.ranked else "")
+            mark_ += FALLBACK_MARK if row.fallback else ""
             cells.append(HeadlineCell(row, t_interval(vals), _iv(vals), mark_))
         out.append(HeadlineEntry(r, params, twice and r.private and not r.verified, tuple(cells)))
     marks = tuple(mark(certs.get(n)) for n in names) if certs else ()

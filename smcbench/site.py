@@ -220,6 +220,12 @@ class MethodCell:
         return cls(row.label, _params(row) if params is None else params, row.reference,
                    mark.strip(), root + method_page(row.name))
 
+    @property
+    def sort_key(self) -> str:
+        """What the method column sorts by: the label, then its hyper-parameters and mark, so
+        that a verified row and its public one keep one order (the public one first)."""
+        return " ".join(p for p in (self.label, self.params, self.mark) if p)
+
 
 @dataclass(frozen=True)
 class Cell:
@@ -288,7 +294,7 @@ def _headline_table(records: list[Record], verified, sections: list[Section],
                 continue
             cells.append(Cell(c.text + c.mark, _num(c.interval.mean) if c.interval else "",
                               f"datasets/{n}.html#{row_anchor(t, c.row)}",
-                              best=c.mark == BEST_MARK))
+                              best=c.mark.startswith(BEST_MARK)))
         rows.append({"method": MethodCell.of(e.row, "", e.params, e.unsigned_private),
                      "reference": e.row.reference, "shortcut": False, "id": "",
                      "cells": cells})

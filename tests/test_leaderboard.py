@@ -215,3 +215,30 @@ def test_the_per_run_csv_never_hands_a_spreadsheet_a_formula():
     rec = synthetic_record("wall", '=cmd|" /C calc"!A0', "known-k", 0, score=0.5)
     rows = list(csv.DictReader(io.StringIO(runs_csv([rec]))))
     assert rows[0]["method"].startswith("'=") and rows[0]["ari"] == "0.5"
+
+
+def test_a_cell_where_the_method_fell_back_to_another_pipeline_is_marked():
+    """A method that says (``summary_["model"]`` ending in "(fallback)") that it ran another
+    pipeline on every seed of a table gets ‡ there, in the headline and in the table, and
+    nowhere else; one seed of its own model is enough to lose the mark."""
+    from smcbench.leaderboard import FALLBACK_MARK, headline
+
+    def rec(dataset, label, seed, score, model):
+        r = synthetic_record(dataset, label, "known-k", seed, score)
+        r["method"].update(reference=False, code="submissions/x/x.py")
+        r["summary"] = {"model": model} if model else {}
+        return seal({k: v for k, v in r.items() if k != "digest"})
+
+    records = ([rec("wall", "Mine", s, 0.9, "sticky HMM") for s in range(10)]
+               + [rec("objects", "Mine", s, 0.7, "paper pipeline (fallback)") for s in range(10)]
+               + [rec("retina", "Mine", s, 1.0, "paper pipeline (fallback)") for s in range(9)]
+               + [rec("retina", "Mine", 9, 1.0, "its own")])
+    lines = headline(records)
+    row = next(line for line in lines if line.startswith("| Mine"))
+    wall, objects, retina = [c.strip() for c in row.split("|")[2:5]]
+    assert FALLBACK_MARK.strip() not in wall and FALLBACK_MARK.strip() not in retina
+    assert objects.endswith(FALLBACK_MARK.strip())
+    text = render(records)
+    objects_section = text[text.index("## objects"):text.index("## retina")]
+    assert "Mine" in objects_section and "‡" in objects_section.split("Mine", 1)[1].split("|")[0]
+    assert "‡:" in text                                            # the legend says what it is

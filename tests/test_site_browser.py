@@ -78,7 +78,12 @@ def browser():
 @pytest.fixture(scope="module")
 def site(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("browser") / "site"
-    build_site([rec for _, rec in load_records(ROOT / "results")], out, ROOT / "docs")
+    # the published records, but for StickyHMM's public objects runs: one row then misses a
+    # headline value, which must sort last whichever way the column is sorted
+    records = [rec for _, rec in load_records(ROOT / "results")
+               if not (rec["method"]["label"] == "StickyHMM" and rec["dataset"]["name"] == "objects"
+                       and rec["dataset"].get("private_seed") is None)]
+    build_site(records, out, ROOT / "docs")
     return out
 
 
@@ -123,7 +128,7 @@ def test_the_site_sorts_filters_and_links_in_a_real_browser(browser, site):
     wall = [_lead(s) for s in _column(d, "headline-table", 1) if s != "–"]
     assert wall == sorted(wall) and head[1].get_attribute("aria-sort") == "ascending"
     assert head[2].get_attribute("aria-sort") is None
-    head[2].find_element(By.TAG_NAME, "button").click()          # objects: StickyHMM has none
+    head[2].find_element(By.TAG_NAME, "button").click()          # objects: one StickyHMM row has none
     objects, names = _column(d, "headline-table", 2), _column(d, "headline-table", 0)
     missing = [i for i, v in enumerate(objects) if v == "–"]
     assert missing and missing == list(range(len(objects) - len(missing), len(objects)))

@@ -86,6 +86,17 @@ def test_a_submission_cannot_pass_for_a_baseline_or_the_ceiling_by_its_label():
                                   "spectral (n_states=50)": 0.79 / 0.7})
 
 
+def test_a_method_that_fell_back_to_the_paper_pipeline_is_left_out():
+    recs = column("wall-lowdata", {"spectral": [0.2] * 3, "@bound-single-reading": [0.9] * 3,
+                                   "own.py:Own": [0.5] * 3})
+    for s in range(3):
+        fb = record("wall-lowdata", "fb.py:Fb", s, 0.2)
+        fb["summary"] = {"model": "paper pipeline (fallback)"}
+        recs.append(seal({k: v for k, v in fb.items() if k != "digest"}))
+    g = gap_of(analysis.what_solves_what(recs), "wall-lowdata")
+    assert [r.method for r in g.rows] == ["own.py:Own"]
+
+
 def test_win_test_private_seeds_unpaired_seeds_and_no_room():
     recs = column("wall-unknown-k", {"modularity": [0.2] * 5,
                                      "@bound-single-reading": [0.9, 0.9, 0.9, 0.9, 0.2],
