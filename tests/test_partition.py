@@ -88,7 +88,10 @@ def test_spectral_zero_degree_nodes_join_largest_cluster(graphs):
     labels = P.spectral_partition(T, 5, seed=0)
     assert set(labels) == set(range(5))
     assert ari(y[:n], labels[:n]) == 1.0
-    assert np.all(labels[n:] == np.bincount(labels[:n]).argmax())
+    # a largest cluster (the planted ones tie at 60 nodes: which of them is the k-means's order,
+    # and that order follows the machine's BLAS kernels)
+    sizes = np.bincount(labels[:n])
+    assert np.all(labels[n:] == labels[n]) and sizes[labels[n]] == sizes.max()
 
 
 @pytest.mark.parametrize("key", [(300, 5), (1000, 10), (2000, 15)])
