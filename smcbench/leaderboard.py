@@ -29,7 +29,6 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from .analysis import sweep_ratio
 from .certification import CERTIFICATION_TEXT, certificates, certification_lines, mark
 from .evaluation.references import RENAMED
 from .files import atomic_write
@@ -303,9 +302,9 @@ def _sections(records: list[dict]) -> dict[tuple[str, str], list[dict]]:
 
 
 def _dataset_order(name: str):
-    ratio = sweep_ratio(name)
-    if ratio is not None:
-        return (2, ratio, name)
+    m = re.fullmatch(r"wall-sweep-([0-9.]+)", name)
+    if m:
+        return (2, float(m.group(1)), name)
     order = {n: i for i, n in enumerate(HEADLINE)}
     return (0 if name in order else 1, order.get(name, 99), name)
 
@@ -511,7 +510,7 @@ def _board(records: list[dict], keys=None) -> tuple[str, list[str]]:
         out += [CERTIFICATION_TITLE, "", CERTIFICATION_TEXT, ""] + certification_lines(
             certs, md_cell) + [""]
     for sec in sections:
-        if sweep_ratio(sec.name) is None:
+        if not sec.name.startswith("wall-sweep-"):
             out += [f"## {sec.heading}", ""] + section_table(
                 sec.name, sec.track, [], verified, sec)[0] + [""]
     sweep = sweep_table(records, verified)
@@ -520,7 +519,7 @@ def _board(records: list[dict], keys=None) -> tuple[str, list[str]]:
                 "The paper predicts that subgraphs can be found only while the environment changes "
                 "less often than the motors (p_env / p_motor < 1).", ""] + sweep + [""]
         for sec in sections:
-            if sweep_ratio(sec.name) is not None:
+            if sec.name.startswith("wall-sweep-"):
                 out += [f"### {sec.heading}", ""] + section_table(
                     sec.name, sec.track, [], verified, sec)[0] + [""]
     if recorded:
@@ -747,8 +746,9 @@ def sweep_table(records: list[dict], verified: Callable[[dict], bool] = _never) 
     pts = defaultdict(lambda: defaultdict(list))
     ratios = set()
     for r in _typed(records):
-        ratio = sweep_ratio(r.dataset.name)
-        if ratio is not None and r.track == "known-k" and r.ok:
+        m = re.fullmatch(r"wall-sweep-([0-9.]+)", r.dataset.name)
+        if m and r.track == "known-k" and r.ok:
+            ratio = float(m.group(1))
             ratios.add(ratio)
             pts[(r.method.label, verified(r))][ratio].append(r.metric("ari"))
     if not ratios:
