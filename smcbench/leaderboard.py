@@ -744,6 +744,7 @@ def headline(records: list[dict], verified: Callable[[dict], bool] = _never,
 
 def sweep_table(records: list[dict], verified: Callable[[dict], bool] = _never) -> list[str]:
     pts = defaultdict(lambda: defaultdict(list))
+    own: dict[tuple[str, bool], bool] = defaultdict(bool)
     ratios = set()
     for r in _typed(records):
         m = re.fullmatch(r"wall-sweep-([0-9.]+)", r.dataset.name)
@@ -751,12 +752,15 @@ def sweep_table(records: list[dict], verified: Callable[[dict], bool] = _never) 
             ratio = float(m.group(1))
             ratios.add(ratio)
             pts[(r.method.label, verified(r))][ratio].append(r.metric("ari"))
+            own[(r.method.label, verified(r))] |= not fell_back(r)
     if not ratios:
         return []
     cols = sorted(ratios)
     lines = ["| method | " + " | ".join(f"{c:g}" for c in cols) + " |", "|" + "---|" * (len(cols) + 1)]
     for key in sorted(pts, key=lambda m: (m[0].startswith("@"), m)):
-        label = md_cell(key[0]) + (" ✓" if key[1] else "")
+        # ‡: every run of the row ran the paper's pipeline instead of the method's own model
+        label = (md_cell(key[0]) + (" ✓" if key[1] else "")
+                 + ("" if own[key] else FALLBACK_MARK))
         lines.append(f"| {label} | " + " | ".join(_iv(pts[key].get(c, [])) for c in cols) + " |")
     return lines
 

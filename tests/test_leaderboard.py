@@ -242,3 +242,22 @@ def test_a_cell_where_the_method_fell_back_to_another_pipeline_is_marked():
     objects_section = text[text.index("## objects"):text.index("## retina")]
     assert "Mine" in objects_section and "‡" in objects_section.split("Mine", 1)[1].split("|")[0]
     assert "‡:" in text                                            # the legend says what it is
+
+
+def test_the_sweep_table_marks_a_row_that_fell_back_on_every_run():
+    """The difficulty sweep's rows carry ‡ as the other tables do: a method whose every sweep
+    run says it ran the paper's pipeline is marked, one with a run of its own model is not."""
+    from smcbench.leaderboard import FALLBACK_MARK, sweep_table
+
+    def rec(dataset, label, seed, model):
+        r = synthetic_record(dataset, label, "known-k", seed, 0.2)
+        r["method"].update(reference=False, code=f"submissions/{label}/{label}.py")
+        r["summary"] = {"model": model}
+        return seal({k: v for k, v in r.items() if k != "digest"})
+
+    records = ([rec(f"wall-sweep-{x}", "Borrowed", s, "paper pipeline (fallback)")
+                for x in ("0.1", "1") for s in range(3)]
+               + [rec(f"wall-sweep-{x}", "Own", s, "paper pipeline (fallback)" if x == "1" else "mine")
+                  for x in ("0.1", "1") for s in range(3)])
+    rows = {line.split("|")[1].strip(): line for line in sweep_table(records)[2:]}
+    assert set(rows) == {"Borrowed" + FALLBACK_MARK, "Own"}
