@@ -107,7 +107,7 @@ def _lead(text: str) -> float:
 
 def test_the_site_sorts_filters_and_links_in_a_real_browser(browser, site):
     from selenium.webdriver.common.by import By
-    from selenium.webdriver.support.ui import Select
+    from selenium.webdriver.support.ui import Select, WebDriverWait
     d = browser
     d.get((site / "index.html").as_uri())
     assert d.title == "smcbench leaderboard"
@@ -171,7 +171,24 @@ def test_the_site_sorts_filters_and_links_in_a_real_browser(browser, site):
     assert len(row.find_elements(By.TAG_NAME, "td")) == 1 + n_seeds + 1   # rank, seeds, mean
     cert = d.find_element(By.CSS_SELECTOR, "#certification h2").text
     assert cert == "Certification: certified"
-    assert d.find_element(By.CSS_SELECTOR, "#figures img").get_attribute("naturalWidth") != "0"
+    # the figures load lazily (loading="lazy") and lie some 2,000 px above the row the link
+    # scrolled to; how far off screen Chromium starts a lazy load differs between machines, so
+    # each figure is scrolled into view and must then load (a missing or undecodable file
+    # completes with width 0, as the last, deliberately broken one shows)
+    figures = d.find_elements(By.CSS_SELECTOR, "#figures img")
+    assert figures
+    loaded = lambda img: (WebDriverWait(d, 20).until(                   # noqa: E731
+        lambda _: d.execute_script("return arguments[0].complete", img))
+        and d.execute_script("return arguments[0].naturalWidth", img) > 0)
+    for img in figures:
+        d.execute_script("arguments[0].scrollIntoView({block: 'center'})", img)
+        assert loaded(img), img.get_attribute("src")
+    d.execute_script("arguments[0].src = arguments[0].src.replace('.png', '-missing.png')",
+                     figures[-1])
+    assert not loaded(figures[-1])
+    d.execute_script("arguments[0].src = arguments[0].src.replace('-missing.png', '.png')",
+                     figures[-1])
+    assert loaded(figures[-1])
     d.set_window_size(1400, 1700)
     d.execute_script("window.scrollTo(0, 0)")
     _shot(d, "dataset")
