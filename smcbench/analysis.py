@@ -244,16 +244,37 @@ def sweep_ratio(name: str) -> float | None:
     return r if np.isfinite(r) and r > 0 else None
 
 
+def standard_sweep_ratio(name: str) -> float | None:
+    """R of a standard difficulty-sweep dataset (a ``wall-sweep-R`` spec of the package, role
+    challenge), else None: a folder merely named like one is not the benchmark's sweep."""
+    from .spec import SpecError, resolve
+    r = sweep_ratio(name)
+    if r is None:
+        return None
+    try:
+        return r if resolve(name).role == "challenge" else None
+    except SpecError:
+        return None
+
+
 def sweep_table(records_dir: str | Path) -> dict[str, dict[float, list[float]]]:
     """method label -> R -> ARIs of the ok known-k ``wall-sweep-R`` records under a folder.
 
-    Labels shared by records with different hyper-parameters get the parameters appended.
+    Public seeds only (a private-seed run is another instance, drawn afresh), and no run of a
+    method that fell back on another pipeline (its ARI is that pipeline's: the leaderboard
+    marks it ‡).  Labels shared by records with different hyper-parameters get the parameters
+    appended.
     """
+    from .leaderboard import fell_back
     rows = []
     for _, rec in iter_records(Path(records_dir)):
         if rec.get("status") != "ok" or rec.get("track") != "known-k":
             continue
-        r = sweep_ratio(str(rec["dataset"].get("name", "")))
+        if rec["dataset"].get("private_seed") is not None:
+            continue
+        if not rec["method"].get("reference") and fell_back(Record.from_dict(rec)):
+            continue
+        r = standard_sweep_ratio(str(rec["dataset"].get("name", "")))
         ari_ = (rec.get("metrics") or {}).get("ari")
         if r is None or ari_ is None:
             continue
@@ -459,8 +480,10 @@ PAPER_BASELINES = ("spectral", "markov", "modularity")
 #: reference rows that bound a column, in order of preference: the first one present is the
 #: ceiling (the single-reading bound where the world has one, else the truth itself)
 CEILINGS = ("@bound-single-reading", "@truth")
-#: the margin over the best paper baseline the issue asks a challenge's winner for
+#: the margin over the best paper baseline by which a method counts as solving a challenge
 WIN_MARGIN = 0.1
+#: the p-value (of margin > WIN_MARGIN) at or below which the sweep's table marks a cell ◆
+SWEEP_P = 0.05
 #: a ceiling less than this above the best baseline leaves no gap to close
 MIN_GAP = 1e-9
 
@@ -584,6 +607,15 @@ def what_solves_what(records: Iterable[Any]) -> list[ChallengeGap]:
     return [challenge_gap(recs, n, t) for n, t in challenge_columns() if (n, t) in present]
 
 
+def sweep_gaps(records: Iterable[Any]) -> list[ChallengeGap]:
+    """:func:`challenge_gap` of each standard difficulty-sweep dataset (``wall-sweep-R``, a
+    challenge) that has records, in its track (known-k), by ascending R."""
+    recs = [r if isinstance(r, Record) else Record.from_dict(r) for r in records]
+    names = {r.dataset.name for r in recs
+             if r.track == "known-k" and standard_sweep_ratio(r.dataset.name) is not None}
+    return [challenge_gap(recs, n, "known-k") for n in sorted(names, key=sweep_ratio)]
+
+
 WHAT_SOLVES_TITLE = "## What solves what"
 WHAT_SOLVES_TEXT = (
     "For each challenge column of the headline, how much of the gap between the best paper "
@@ -606,11 +638,53 @@ def _cell(iv: Interval | None, digits: int = 3, signed: bool = False) -> str:
     return text if iv.half_width is None else f"{text} ± {iv.half_width:.{digits}f}"
 
 
-def what_solves_markdown(gaps: list[ChallengeGap]) -> list[str]:
-    """The "What solves what" section as markdown lines: one table per challenge column
-    (labels escaped, so a record cannot add markdown)."""
+SWEEP_SOLVES_TEXT = (
+    "The same measure on each dataset of the difficulty sweep (the relief wall as p_env / "
+    "p_motor grows; the paper predicts that subgraphs can be found only below 1): the gap "
+    "closed, mean ± the half-width of its 95 % t interval over seeds; ◆ where the margin over "
+    f"the best paper baseline exceeds {WIN_MARGIN:g} at p ≤ {SWEEP_P:g} (the one-sided paired "
+    "sign-flip test above); – where the method has no run of its own (fell back, or no "
+    "records).")
+
+
+def sweep_markdown(gaps: list[ChallengeGap]) -> list[str]:
+    """The difficulty sweep's gap closed as one markdown table: a row per method, a column
+    per R, the best paper baseline and the ceiling of each R in two rows above (labels
+    escaped)."""
     from .leaderboard import md_cell
     if not gaps:
+        return []
+    ratios = [f"{sweep_ratio(g.dataset):g}" for g in gaps]
+    out = ["### The difficulty sweep — known-k (ARI): gap closed per p_env / p_motor", "",
+           SWEEP_SOLVES_TEXT, "",
+           "| method | " + " | ".join(ratios) + " |", "|---|" + "---|" * len(gaps)]
+    for what, name, score in (("best paper baseline", "baseline", "baseline_score"),
+                              ("ceiling", "ceiling", "ceiling_score")):
+        out.append(f"| *{what}* | " + " | ".join(
+            f"{md_cell(getattr(g, name) or '–')} "
+            + (f"{getattr(g, score).mean:.3f}" if getattr(g, score) else "–")
+            for g in gaps) + " |")
+    methods = {r.method for g in gaps for r in g.rows}
+    # methods in order of their mean gap closed over the sweep's columns, best first
+    mean = {m: float(np.mean([r.gap.mean for g in gaps for r in g.rows
+                              if r.method == m and r.gap] or [-np.inf])) for m in methods}
+    for m in sorted(methods, key=lambda m: (-mean[m], m)):
+        cells = []
+        for g in gaps:
+            row = next((r for r in g.rows if r.method == m and r.gap is not None), None)
+            mark = " ◆" if row is not None and row.p_win <= SWEEP_P else ""
+            cells.append("–" if row is None else _cell(row.gap, 2) + mark)
+        out.append(f"| {md_cell(m)} | " + " | ".join(cells) + " |")
+    return out
+
+
+def what_solves_markdown(gaps: list[ChallengeGap],
+                         sweep: list[ChallengeGap] | None = None) -> list[str]:
+    """The "What solves what" section as markdown lines: one table per challenge column, then
+    the difficulty sweep's (:func:`sweep_markdown`) if given (labels escaped, so a record
+    cannot add markdown)."""
+    from .leaderboard import md_cell
+    if not gaps and not sweep:
         return []
     out = [WHAT_SOLVES_TITLE, "", WHAT_SOLVES_TEXT, ""]
     for g in gaps:
@@ -626,6 +700,8 @@ def what_solves_markdown(gaps: list[ChallengeGap]) -> list[str]:
             out.append(f"| {md_cell(r.method)} | {_cell(r.score)} | {_cell(r.gap, 2)} | "
                        f"{_cell(r.margin, 3, True)} | {r.p_win:.3f} | {len(r.per_seed)} |")
         out.append("")
+    if sweep:
+        out += sweep_markdown(sweep) + [""]
     return out[:-1]
 
 
@@ -641,7 +717,8 @@ def write_what_solves(results: str | Path, out: str | Path | None = None,
     from .files import atomic_write
     from .leaderboard import LeaderboardError, load_records
     records = [rec for _, rec in load_records(Path(results), keys=keys)]
-    text = "\n".join(what_solves_markdown(what_solves_what(records))) + "\n"
+    text = "\n".join(what_solves_markdown(what_solves_what(records),
+                                           sweep_gaps(records))) + "\n"
     if readme is not None:
         page = Path(readme).read_text()
         if WHAT_SOLVES_START not in page or WHAT_SOLVES_END not in page:
@@ -658,11 +735,12 @@ def write_what_solves(results: str | Path, out: str | Path | None = None,
 __all__ = ["SWEEP_PREFIX", "subgraph_order", "pool_matrix", "rank_labels", "order_by_reading",
            "match_labels", "subsample", "truth_order", "RetinaConditionals",
            "retina_conditionals", "abs_correlation", "RetinaStatistics", "retina_statistics",
-           "sweep_ratio", "sweep_table", "SweepCurve", "sweep_curve", "wall_states",
+           "sweep_ratio", "standard_sweep_ratio", "sweep_table", "SweepCurve", "sweep_curve", "wall_states",
            "StateBlocks", "wall_state_blocks", "TruthCoverage", "truth_coverage",
            "laplacian_spectrum", "UnknownKCuts", "unknown_k_cuts", "SceneCoverage",
            "first_scene_coverage", "known_fraction", "first_occurrences", "scene_presence",
            "recurrence_curve", "PAPER_BASELINES", "CEILINGS", "WIN_MARGIN", "GapRow",
-           "ChallengeGap", "challenge_gap", "challenge_columns", "what_solves_what",
+           "ChallengeGap", "challenge_gap", "challenge_columns", "what_solves_what", "sweep_gaps",
+           "SWEEP_P", "SWEEP_SOLVES_TEXT", "sweep_markdown",
            "WHAT_SOLVES_TITLE", "what_solves_markdown", "WHAT_SOLVES_START",
            "WHAT_SOLVES_END", "write_what_solves"]

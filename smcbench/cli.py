@@ -269,14 +269,15 @@ def cmd_plot(args: argparse.Namespace) -> int:
         raise CLIError(PLOT_EXTRA_MISSING) from None
     from .plot import plot_all, plot_challenges
     if args.what_solves:
-        from .analysis import what_solves_what
+        from .analysis import sweep_gaps, what_solves_what
         from .leaderboard import load_records
         from .plot import what_solves
-        gaps = what_solves_what([rec for _, rec in load_records(Path(args.results))])
+        recs = [rec for _, rec in load_records(Path(args.results))]
+        gaps = what_solves_what(recs)
         if not gaps:
             raise CLIError(f"{args.results}: no records of a challenge column (wall-lowdata, "
                            "wall-unknown-k, objects-local, objects-noisy); nothing to plot")
-        paths = [what_solves(gaps, Path(args.out) / "what-solves.png")]
+        paths = [what_solves(gaps, Path(args.out) / "what-solves.png", sweep_gaps(recs))]
     elif args.challenges:
         paths = plot_challenges(Path(args.out), seed=args.seed)
     else:

@@ -16,7 +16,9 @@ from smcbench.records import read_record, seal, write_record
 from conftest import ROOT
 
 BASE = {"wall-lowdata": ("spectral-58985d77", "known-k"),
-        "wall-unknown-k": ("spectral-58985d77", "unknown-k")}
+        "wall-unknown-k": ("spectral-58985d77", "unknown-k"),
+        "wall-sweep-0.1": ("spectral-58985d77", "known-k"),
+        "wall-sweep-1": ("spectral-58985d77", "known-k")}
 
 
 def record(dataset: str, name: str, seed: int, score: float, *, label: str | None = None,
@@ -180,3 +182,106 @@ def test_plot_what_solves(tmp_path, capsys):
     assert cli.main(["plot", "--what-solves", "--results", str(tmp_path / "empty"),
                      "--out", str(tmp_path / "docs2")]) == 1
     assert "no records of a challenge column" in capsys.readouterr().err
+
+
+def _fallback(rec: dict) -> dict:
+    rec = copy.deepcopy(rec)
+    rec["summary"] = {"model": "paper pipeline (fallback)"}
+    return seal({k: v for k, v in rec.items() if k != "digest"})
+
+
+def _renamed(rec: dict, dataset: str) -> dict:
+    rec = copy.deepcopy(rec)
+    rec["dataset"]["name"] = dataset
+    return seal({k: v for k, v in rec.items() if k != "digest"})
+
+
+def sweep_records() -> list[dict]:
+    """Two sweep columns (R = 1 listed first, so order must come from R) and 5 seeds each: a
+    winner on 0.1, a method with one column only, a fallback, private seeds, a user's own
+    sweep-like dataset and an unknown-k record that must all stay out."""
+    recs = column("wall-sweep-1", {"spectral": [0.0] * 5, "modularity": [0.01] * 5,
+                                   "@bound-single-reading": [0.9] * 5, "win.py:Win": [0.05] * 5})
+    recs += column("wall-sweep-0.1", {"spectral": [0.2] * 5, "markov": [0.25] * 5,
+                                      "@bound-single-reading": [0.95] * 5,
+                                      "win.py:Win": [0.9, 0.8, 0.85, 0.95, 0.6],
+                                      "one.py:One": [0.3] * 5})
+    recs += column("wall-sweep-0.1", {"win.py:Win": [0.0] * 5}, private=True)
+    recs += [_fallback(r) for r in column("wall-sweep-0.1", {"fb.py:Fb": [0.99] * 5})]
+    recs += [_renamed(r, "wall-sweep-5") for r in column("wall-sweep-1", {"win.py:Win": [0.9] * 5})]
+    for r in column("wall-sweep-1", {"other.py:Other": [0.9] * 5}):
+        r = copy.deepcopy(r)
+        r["track"] = "unknown-k"
+        recs.append(seal({k: v for k, v in r.items() if k != "digest"}))
+    return recs
+
+
+def test_the_sweep_is_measured_per_ratio_like_a_challenge_column():
+    gaps = analysis.sweep_gaps(sweep_records())
+    assert [g.dataset for g in gaps] == ["wall-sweep-0.1", "wall-sweep-1"]   # by R, not name
+    assert {g.track for g in gaps} == {"known-k"}
+    low, high = gaps
+    assert (low.baseline, low.ceiling) == ("markov", "@bound-single-reading")
+    assert high.baseline == "modularity"
+    rows = {r.method: r for r in low.rows}
+    assert set(rows) == {"win.py:Win", "one.py:One"}              # no fallback, no private run
+    want = (np.array([0.9, 0.8, 0.85, 0.95, 0.6]) - 0.25) / (0.95 - 0.25)
+    assert rows["win.py:Win"].gap.mean == pytest.approx(want.mean())
+    assert rows["win.py:Win"].p_win == pytest.approx(1 / 32)
+    assert [r.method for r in high.rows] == ["win.py:Win"]        # "other" ran unknown-k only
+    assert analysis.sweep_gaps([]) == []
+
+
+def test_the_sweep_table_marks_wins_and_missing_runs():
+    recs = sweep_records()
+    recs += [record("wall-sweep-0.1", "e.py:E", s, 0.3, label="e|v <b>") for s in range(5)]
+    lines = analysis.sweep_markdown(analysis.sweep_gaps(recs))
+    assert lines[0].startswith("### The difficulty sweep — known-k (ARI)")
+    head = next(line for line in lines if line.startswith("| method |"))
+    assert head == "| method | 0.1 | 1 |"
+    rows = {line.split(" | ")[0][2:]: line for line in lines if line.startswith("| ")}
+    assert rows["*best paper baseline*"] == "| *best paper baseline* | markov 0.250 | modularity 0.010 |"
+    assert rows["*ceiling*"].count("@bound-single-reading") == 2
+    win = rows["win.py:Win"].split(" | ")
+    assert win[1].endswith(" ◆") and not win[2].endswith("◆")   # a win at 0.1 only
+    assert rows["one.py:One"].endswith(" | – |")                    # no run at R = 1
+    assert "◆" not in rows["one.py:One"]
+    assert "e\\|v \\<b\\>" in rows                                 # escaped
+    assert list(rows).index("win.py:Win") < list(rows).index("one.py:One")   # by mean gap
+    assert "fb.py:Fb" not in rows and "other.py:Other" not in rows
+    assert analysis.sweep_markdown([]) == []
+    # the section: the headline's challenge tables, then the sweep's
+    full = analysis.what_solves_markdown(analysis.what_solves_what(recs), analysis.sweep_gaps(recs))
+    assert full[0] == analysis.WHAT_SOLVES_TITLE and full[-1] == lines[-1]
+    assert analysis.what_solves_markdown([], analysis.sweep_gaps(recs))[0] == \
+        analysis.WHAT_SOLVES_TITLE
+
+
+def test_the_sweep_figure_shows_public_runs_of_the_method_itself(tmp_path):
+    results = tmp_path / "results"
+    for r in sweep_records():
+        write_record(results, r)
+    table = analysis.sweep_table(results)
+    assert table["win.py:Win"] == {0.1: pytest.approx([0.9, 0.8, 0.85, 0.95, 0.6]),
+                                   1.0: pytest.approx([0.05] * 5)}   # no private seed
+    assert "fb.py:Fb" not in table and "other.py:Other" not in table
+    assert table["@bound-single-reading"][0.1] == pytest.approx([0.95] * 5)
+
+
+def test_plot_what_solves_with_the_sweep(tmp_path):
+    pytest.importorskip("matplotlib")
+    from smcbench import plot
+    recs = sweep_records() + column("wall-lowdata", {"spectral": [0.2] * 3, "@truth": [1.0] * 3,
+                                                     "a.py:A": [0.5, 0.6, 0.7]})
+    gaps, sweep = analysis.what_solves_what(recs), analysis.sweep_gaps(recs)
+    a = plot.what_solves(gaps, tmp_path / "a.png", sweep)
+    b = plot.what_solves(gaps, tmp_path / "b.png", sweep)
+    plain = plot.what_solves(gaps, tmp_path / "plain.png")
+    assert a.read_bytes() == b.read_bytes() != plain.read_bytes()
+    results = tmp_path / "results"
+    for r in recs:                       # the leaderboard refuses a dataset it does not know
+        if r["dataset"]["name"] != "wall-sweep-5":
+            write_record(results, r)
+    assert cli.main(["plot", "--what-solves", "--results", str(results),
+                     "--out", str(tmp_path / "docs")]) == 0
+    assert (tmp_path / "docs" / "what-solves.png").read_bytes() == a.read_bytes()

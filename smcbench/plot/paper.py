@@ -261,8 +261,10 @@ def retina_slices(dataset_squares: Dataset, dataset_noise: Dataset, path: str | 
 
 # -- 5. the difficulty sweep -------------------------------------------------------------------
 def difficulty_sweep(records_dir: str | Path, path: str | Path) -> Path:
-    """Mean test ARI (known k) against R = p_env / p_motor, one line per method, ± 1 s.d. over
-    seeds; ``@chance`` dashed grey; the predicted collapse at R = 1 dotted."""
+    """Mean test ARI (known k) against R = p_env / p_motor, one line per method (public seeds,
+    the method's own runs: :func:`smcbench.analysis.sweep_table`), ± 1 s.d. over seeds;
+    ``@chance`` dashed grey, the ceiling ``@bound-single-reading`` dash-dotted; the predicted
+    collapse at R = 1 dotted."""
     require_matplotlib()
     table = analysis.sweep_table(records_dir)
     methods = sorted(label for label in table if not label.startswith("@"))
@@ -286,6 +288,8 @@ def difficulty_sweep(records_dir: str | Path, path: str | Path) -> Path:
             all_r.extend(line(label, color=colour, marker="o", ms=4, lw=1.5))
         if "@chance" in table:
             all_r.extend(line("@chance", color="0.5", ls="--", lw=1.2))
+        if "@bound-single-reading" in table:     # the ceiling: the best labelling of readings
+            all_r.extend(line("@bound-single-reading", color="0.2", ls="-.", lw=1.2))
         ax.axvline(1.0, color="0.2", ls=":", lw=1.2, label="p_env = p_motor (predicted collapse)")
         ax.set_xscale("log")
         lo = min(min(all_r), 1.0)

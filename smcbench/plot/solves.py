@@ -4,7 +4,8 @@ what_solves_what`).
 
 * :func:`what_solves` — one panel per challenge column, one bar per method (mean gap closed),
   its 95 % t interval and each seed's value as a dot; 0 is the best paper baseline, 1 the
-  ceiling.
+  ceiling; with the difficulty sweep (:func:`smcbench.analysis.sweep_gaps`), a last panel
+  draws each method's gap closed against p_env / p_motor.
 """
 from __future__ import annotations
 
@@ -19,16 +20,26 @@ from .figures import figure, require_matplotlib, save, tab20
 XLIM = (-1.0, 1.25)
 
 
-def what_solves(gaps: list[analysis.ChallengeGap], path: str | Path) -> Path:
-    """Draw :func:`smcbench.analysis.what_solves_what`'s columns into one PNG at ``path``."""
+def what_solves(gaps: list[analysis.ChallengeGap], path: str | Path,
+                sweep: list[analysis.ChallengeGap] | None = None) -> Path:
+    """Draw :func:`smcbench.analysis.what_solves_what`'s columns (and, if given, the
+    difficulty sweep's :func:`smcbench.analysis.sweep_gaps`) into one PNG at ``path``."""
     require_matplotlib()
     if not gaps:
         raise ValueError("what solves what: no challenge column has records")
-    methods = sorted({r.method for g in gaps for r in g.rows if r.gap is not None})
+    sweep = [g for g in (sweep or []) if g.rows]
+    methods = sorted({r.method for g in gaps + sweep for r in g.rows if r.gap is not None})
     colour = dict(zip(methods, tab20(len(methods))))
     place = {m: len(methods) - 1 - i for i, m in enumerate(methods)}   # first method on top
-    with figure((2.9 * len(gaps) + 1.6, 1.6 + 0.3 * max(1, len(methods)))) as fig:
-        axes = fig.subplots(1, len(gaps), squeeze=False, sharey=True)[0]
+    widths = [2.9] * len(gaps) + ([4.2] if sweep else [])
+    with figure((sum(widths) + 1.6, max(3.2, 1.6 + 0.3 * max(1, len(methods))))) as fig:
+        grid = fig.add_gridspec(1, len(widths), width_ratios=widths)
+        axes = [fig.add_subplot(grid[0, 0])]
+        axes += [fig.add_subplot(grid[0, i], sharey=axes[0]) for i in range(1, len(gaps))]
+        for ax in axes[1:]:
+            ax.tick_params(labelleft=False)
+        if sweep:
+            _sweep_panel(fig.add_subplot(grid[0, len(gaps)]), sweep, colour)
         for ax, g in zip(axes, gaps):
             rows = [r for r in g.rows if r.gap is not None]
             for r in rows:
@@ -58,6 +69,32 @@ def what_solves(gaps: list[analysis.ChallengeGap], path: str | Path) -> Path:
                      "the ceiling closed on each challenge (mean, 95 % t interval, seeds)")
         fig.tight_layout()
         return save(fig, path)
+
+
+def _sweep_panel(ax, sweep: list[analysis.ChallengeGap], colour: dict) -> None:
+    """Gap closed against R = p_env / p_motor: a line per method (mean, 95 % t interval),
+    each point where the method has a run of its own (a method that fell back has none)."""
+    ratios = {g.dataset: analysis.sweep_ratio(g.dataset) for g in sweep}
+    for m in sorted({r.method for g in sweep for r in g.rows if r.gap is not None}):
+        pts = [(ratios[g.dataset], r.gap) for g in sweep for r in g.rows
+               if r.method == m and r.gap is not None]
+        x = np.array([p[0] for p in pts])
+        y = np.clip([p[1].mean for p in pts], *XLIM)
+        err = [p[1].half_width or 0.0 for p in pts]
+        ax.errorbar(x, y, yerr=err, color=colour[m], marker="o", ms=3.5, lw=1.3, capsize=2,
+                    label=m)
+    ax.axhline(0.0, color="0.3", lw=1)
+    ax.axhline(1.0, color="0.3", lw=1, ls="--")
+    ax.axvline(1.0, color="0.2", ls=":", lw=1)
+    ax.set_xscale("log")
+    ax.set_ylim(*XLIM)
+    ax.set_xlabel(r"difficulty sweep: $p_\mathrm{env} / p_\mathrm{motor}$ (log scale)")
+    ax.set_ylabel("gap closed (0 baseline, 1 ceiling)")
+    ceilings = ", ".join(sorted({g.ceiling or "–" for g in sweep}))
+    ax.set_title("difficulty sweep wall-sweep-R (known-k, ARI)\n"
+                 f"baseline: the best paper baseline at each R\nceiling: {ceilings}", fontsize=8)
+    ax.grid(True, color="0.9", lw=0.6)
+    ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(0.01, 0.86), frameon=False)
 
 
 __all__ = ["what_solves", "XLIM"]
