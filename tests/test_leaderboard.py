@@ -72,6 +72,12 @@ def test_committed_leaderboard_is_current():
     readme = (ROOT / "README.md").read_text()
     from smcbench.leaderboard import readme_block
     assert readme_block(text) in readme
+    # and so is the README's "What solves what" block (the sweep's table included)
+    from smcbench.analysis import (WHAT_SOLVES_END, WHAT_SOLVES_START, sweep_gaps,
+                                   what_solves_markdown, what_solves_what)
+    recs = [rec for _, rec in load_records(results)]
+    block = "\n".join(what_solves_markdown(what_solves_what(recs), sweep_gaps(recs))) + "\n"
+    assert f"{WHAT_SOLVES_START}\n{block}{WHAT_SOLVES_END}" in readme
 
 
 def test_synthetic_records_are_valid(quick_results):
