@@ -5,7 +5,8 @@
 For every folder under ``submissions/`` whose README holds the markers
 ``<!-- records:start -->`` and ``<!-- records:end -->``, the block between them is rewritten
 from the records under ``--results`` (checked as ``smcbench leaderboard`` checks them): per
-headline dataset and track, the headline score over the public seeds and over the verified
+headline dataset and track (then each other challenge dataset's: the difficulty sweep),
+the headline score over the public seeds and over the verified
 private seeds, the bits gained, the fit time (elapsed and CPU) and the peak memory, each the
 mean ± the half-width of its 95 % t interval over seeds.  ``--check`` writes nothing and fails
 when a README's block is not what the records give (the test suite runs it).
@@ -23,15 +24,24 @@ from smcbench.leaderboard import (FALLBACK_MARK, HEADLINE, HEADLINE_TRACK, fell_
                                   load_records, verifier)
 from smcbench.leaderboard import _iv as _cell   # the leaderboard's own mean ± 95 % t cell
 from smcbench.records import Record
-from smcbench.spec import resolve
+from smcbench.spec import resolve, standard_names
 from smcbench.worlds import WORLDS
 
 ROOT = Path(__file__).resolve().parents[1]
 START, END = "<!-- records:start -->", "<!-- records:end -->"
 
 
+def datasets() -> list[str]:
+    """The headline's datasets, then the other challenge datasets (the difficulty sweep) in
+    the order of their names' ratio, else their names."""
+    from smcbench.analysis import sweep_ratio
+    rest = [n for n in standard_names() if n not in HEADLINE and resolve(n).role == "challenge"]
+    return list(HEADLINE) + sorted(rest, key=lambda n: (sweep_ratio(n) or 0.0, n))
+
+
 def table(records: list[Record], verified) -> list[str]:
-    """Markdown lines: one row per headline dataset and track with records of this method."""
+    """Markdown lines: one row per dataset (:func:`datasets`) and track with records of this
+    method."""
     by = defaultdict(lambda: {"public": [], "verified": []})
     for r in records:
         if r.ok and not r.dataset.private:
@@ -40,7 +50,7 @@ def table(records: list[Record], verified) -> list[str]:
             by[(r.dataset.name, r.track)]["verified"].append(r)
     lines = ["| dataset | track | headline | public seeds | ✓ verified (private seeds) | "
              "bits gained | fit s | fit CPU s | peak MiB |", "|---|---|---|---|---|---|---|---|---|"]
-    for name in HEADLINE:
+    for name in datasets():
         tracks = sorted(TRACKS, key=lambda t: t != HEADLINE_TRACK.get(name, "known-k"))
         for track in tracks:
             runs = by.get((name, track))
