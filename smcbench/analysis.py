@@ -617,7 +617,8 @@ def sweep_gaps(records: Iterable[Any]) -> list[ChallengeGap]:
 
 
 WHAT_SOLVES_TITLE = "## What solves what"
-WHAT_SOLVES_TEXT = (
+#: what the section measures (the site prints it as it is; the README adds where it came from)
+WHAT_SOLVES_MEASURE = (
     "For each challenge column of the headline, how much of the gap between the best paper "
     "baseline (the best of spectral, markov and modularity by mean) and the ceiling "
     "(`@bound-single-reading`, else `@truth`) each method closes: gap closed = (method − "
@@ -627,17 +628,13 @@ WHAT_SOLVES_TEXT = (
     f"p (margin > {WIN_MARGIN:g}): the one-sided exact paired sign-flip p-value that the "
     f"method beats the baseline by more than {WIN_MARGIN:g}. Runs in which a method fell "
     "back to the paper's pipeline (‡ in the headline) are left out: their numbers are not the "
-    "method's. Computed from the records by `smcbench leaderboard`; do not edit by hand.")
-
-
-def _cell(iv: Interval | None, digits: int = 3, signed: bool = False) -> str:
-    if iv is None:
-        return "–"
-    fmt = f"{{:{'+' if signed else ''}.{digits}f}}"
-    text = fmt.format(iv.mean)
-    return text if iv.half_width is None else f"{text} ± {iv.half_width:.{digits}f}"
-
-
+    "method's.")
+WHAT_SOLVES_TEXT = (WHAT_SOLVES_MEASURE + " Computed from the records by `smcbench "
+                    "leaderboard`; do not edit by hand.")
+#: the columns of a challenge column's table (:func:`gap_table`)
+GAP_COLUMNS = ("method", "score", "gap closed", "margin", f"p (margin > {WIN_MARGIN:g})",
+               "seeds")
+SWEEP_TITLE = "The difficulty sweep — known-k (ARI): gap closed per p_env / p_motor"
 SWEEP_SOLVES_TEXT = (
     "The same measure on each dataset of the difficulty sweep (the relief wall as p_env / "
     "p_motor grows; the paper predicts that subgraphs can be found only below 1): the gap "
@@ -647,35 +644,76 @@ SWEEP_SOLVES_TEXT = (
     "records).")
 
 
-def sweep_markdown(gaps: list[ChallengeGap]) -> list[str]:
-    """The difficulty sweep's gap closed as one markdown table: a row per method, a column
-    per R, the best paper baseline and the ceiling of each R in two rows above (labels
-    escaped)."""
-    from .leaderboard import md_cell
-    if not gaps:
-        return []
-    ratios = [f"{sweep_ratio(g.dataset):g}" for g in gaps]
-    out = ["### The difficulty sweep — known-k (ARI): gap closed per p_env / p_motor", "",
-           SWEEP_SOLVES_TEXT, "",
-           "| method | " + " | ".join(ratios) + " |", "|---|" + "---|" * len(gaps)]
-    for what, name, score in (("best paper baseline", "baseline", "baseline_score"),
-                              ("ceiling", "ceiling", "ceiling_score")):
-        out.append(f"| *{what}* | " + " | ".join(
-            f"{md_cell(getattr(g, name) or '–')} "
-            + (f"{getattr(g, score).mean:.3f}" if getattr(g, score) else "–")
-            for g in gaps) + " |")
+def interval_text(iv: Interval | None, digits: int = 3, signed: bool = False) -> str:
+    """``mean ± half-width`` (or the mean alone, or – for none) as the tables print it."""
+    if iv is None:
+        return "–"
+    fmt = f"{{:{'+' if signed else ''}.{digits}f}}"
+    text = fmt.format(iv.mean)
+    return text if iv.half_width is None else f"{text} ± {iv.half_width:.{digits}f}"
+
+
+def gap_bounds(g: ChallengeGap) -> tuple[str, str]:
+    """The best paper baseline and the ceiling of a column, as ``name mean ± hw`` texts."""
+    return (f"{g.baseline or '–'} {interval_text(g.baseline_score)}",
+            f"{g.ceiling or '–'} {interval_text(g.ceiling_score)}")
+
+
+def gap_table(g: ChallengeGap) -> list[list[str]]:
+    """The rows of a challenge column's table (:data:`GAP_COLUMNS`), as unescaped text."""
+    return [[r.method, interval_text(r.score), interval_text(r.gap, 2),
+             interval_text(r.margin, 3, True), f"{r.p_win:.3f}", str(len(r.per_seed))]
+            for r in g.rows]
+
+
+@dataclass(frozen=True)
+class SweepGrid:
+    """The difficulty sweep's gap-closed table as unescaped text: a column per R; the best
+    paper baseline and the ceiling of each R; a row per method, best mean gap first."""
+
+    ratios: list[str]
+    baseline: list[str]
+    ceiling: list[str]
+    rows: list[tuple[str, list[str]]]
+
+
+def sweep_grid(gaps: list[ChallengeGap]) -> SweepGrid:
+    """:class:`SweepGrid` of :func:`sweep_gaps`' columns (◆ marks a win at p ≤ SWEEP_P)."""
     methods = {r.method for g in gaps for r in g.rows}
     # methods in order of their mean gap closed over the sweep's columns, best first
     mean = {m: float(np.mean([r.gap.mean for g in gaps for r in g.rows
                               if r.method == m and r.gap] or [-np.inf])) for m in methods}
+    rows = []
     for m in sorted(methods, key=lambda m: (-mean[m], m)):
         cells = []
         for g in gaps:
             row = next((r for r in g.rows if r.method == m and r.gap is not None), None)
             mark = " ◆" if row is not None and row.p_win <= SWEEP_P else ""
-            cells.append("–" if row is None else _cell(row.gap, 2) + mark)
-        out.append(f"| {md_cell(m)} | " + " | ".join(cells) + " |")
-    return out
+            cells.append("–" if row is None else interval_text(row.gap, 2) + mark)
+        rows.append((m, cells))
+
+    def bound(name: str | None, score: Interval | None) -> str:
+        return f"{name or '–'} " + (f"{score.mean:.3f}" if score else "–")
+    return SweepGrid([f"{sweep_ratio(g.dataset):g}" for g in gaps],
+                     [bound(g.baseline, g.baseline_score) for g in gaps],
+                     [bound(g.ceiling, g.ceiling_score) for g in gaps], rows)
+
+
+def sweep_markdown(gaps: list[ChallengeGap]) -> list[str]:
+    """The difficulty sweep's gap closed as one markdown table (:func:`sweep_grid`; labels
+    escaped)."""
+    from .leaderboard import md_cell
+    if not gaps:
+        return []
+    grid = sweep_grid(gaps)
+
+    def line(cells: list[str]) -> str:
+        return "| " + " | ".join(cells) + " |"
+    return [f"### {SWEEP_TITLE}", "", SWEEP_SOLVES_TEXT, "",
+            line(["method"] + grid.ratios), "|---|" + "---|" * len(gaps),
+            line(["*best paper baseline*"] + [md_cell(c) for c in grid.baseline]),
+            line(["*ceiling*"] + [md_cell(c) for c in grid.ceiling])] + [
+            line([md_cell(m)] + cells) for m, cells in grid.rows]
 
 
 def what_solves_markdown(gaps: list[ChallengeGap],
@@ -688,17 +726,14 @@ def what_solves_markdown(gaps: list[ChallengeGap],
         return []
     out = [WHAT_SOLVES_TITLE, "", WHAT_SOLVES_TEXT, ""]
     for g in gaps:
+        base, top = gap_bounds(g)
         out += [f"### {md_cell(g.dataset)} — {md_cell(g.track)} ({md_cell(g.metric)})", "",
-                f"Best paper baseline: {md_cell(g.baseline or '–')} {_cell(g.baseline_score)}; "
-                f"ceiling: {md_cell(g.ceiling or '–')} {_cell(g.ceiling_score)}.", ""]
+                f"Best paper baseline: {md_cell(base)}; ceiling: {md_cell(top)}.", ""]
         if not g.rows:
             out += ["No method beyond the paper's has records here.", ""]
             continue
-        out += ["| method | score | gap closed | margin | p (margin > "
-                f"{WIN_MARGIN:g}) | seeds |", "|---|---|---|---|---|---|"]
-        for r in g.rows:
-            out.append(f"| {md_cell(r.method)} | {_cell(r.score)} | {_cell(r.gap, 2)} | "
-                       f"{_cell(r.margin, 3, True)} | {r.p_win:.3f} | {len(r.per_seed)} |")
+        out += ["| " + " | ".join(GAP_COLUMNS) + " |", "|---" * len(GAP_COLUMNS) + "|"]
+        out += ["| " + " | ".join([md_cell(row[0])] + row[1:]) + " |" for row in gap_table(g)]
         out.append("")
     if sweep:
         out += sweep_markdown(sweep) + [""]
@@ -741,6 +776,8 @@ __all__ = ["SWEEP_PREFIX", "subgraph_order", "pool_matrix", "rank_labels", "orde
            "first_scene_coverage", "known_fraction", "first_occurrences", "scene_presence",
            "recurrence_curve", "PAPER_BASELINES", "CEILINGS", "WIN_MARGIN", "GapRow",
            "ChallengeGap", "challenge_gap", "challenge_columns", "what_solves_what", "sweep_gaps",
-           "SWEEP_P", "SWEEP_SOLVES_TEXT", "sweep_markdown",
+           "SWEEP_P", "SWEEP_SOLVES_TEXT", "sweep_markdown", "WHAT_SOLVES_MEASURE",
+           "WHAT_SOLVES_TEXT", "GAP_COLUMNS", "SWEEP_TITLE", "interval_text", "gap_bounds",
+           "gap_table", "SweepGrid", "sweep_grid",
            "WHAT_SOLVES_TITLE", "what_solves_markdown", "WHAT_SOLVES_START",
            "WHAT_SOLVES_END", "write_what_solves"]

@@ -36,8 +36,8 @@ from .certification import (BITS_MARGIN, CERTIFICATION_TEXT, HEADLINE_MARGIN, SH
 from .describe import known_k
 from .files import atomic_write
 from .evaluation.references import REFERENCES
-from .leaderboard import (BASELINE_ORDER, BEST_MARK, DIGITS, HEADLINE, HEADLINE_TRACK,
-                          PREDICTION_ONLY, STATS_TEXT, UNSIGNED_PRIVATE_MARK, VERIFIED_MARK,
+from .leaderboard import (BASELINE_ORDER, BEST_MARK, DIGITS, FALLBACK_MARK, HEADLINE,
+                          HEADLINE_TRACK, PREDICTION_ONLY, STATS_TEXT, UNSIGNED_PRIVATE_MARK, VERIFIED_MARK,
                           LeaderboardError, Row, Section, board, headline_grid, md_cell,
                           section_cells, section_head, summary_entries)
 from .records import Record, slug
@@ -213,10 +213,14 @@ class MethodCell:
 
     @classmethod
     def of(cls, row: Row, root: str, params: str | None = None,
-           private_mark: bool | None = None) -> "MethodCell":
+           private_mark: bool | None = None, fallback_mark: bool = True) -> "MethodCell":
+        """The cell of ``row``; ``fallback_mark=False`` where the ‡ goes on the value cells
+        instead (the headline: one row over many datasets)."""
         mark = VERIFIED_MARK if row.verified else (
             UNSIGNED_PRIVATE_MARK if (row.private if private_mark is None else private_mark)
             else "")
+        # ‡: the row ran the paper's pipeline, not its method's own model (as leaderboard.md)
+        mark += FALLBACK_MARK if fallback_mark and row.fallback else ""
         return cls(row.label, _params(row) if params is None else params, row.reference,
                    mark.strip(), root + method_page(row.name))
 
@@ -295,7 +299,7 @@ def _headline_table(records: list[Record], verified, sections: list[Section],
             cells.append(Cell(c.text + c.mark, _num(c.interval.mean) if c.interval else "",
                               f"datasets/{n}.html#{row_anchor(t, c.row)}",
                               best=c.mark.startswith(BEST_MARK)))
-        rows.append({"method": MethodCell.of(e.row, "", e.params, e.unsigned_private),
+        rows.append({"method": MethodCell.of(e.row, "", e.params, e.unsigned_private, False),
                      "reference": e.row.reference, "shortcut": False, "id": "",
                      "cells": cells})
     return Table("Headline", "", head, rows, foot=list(grid.certification) or None,
@@ -327,6 +331,28 @@ def _figures(name: str, figures: Path | None) -> list[str]:
     if figures is None:
         return []
     return [f for f, names in FIGURES.items() if name in names and (figures / f).is_file()]
+
+
+#: the figure of the index's "What solves what" section (``smcbench plot --what-solves``)
+SOLVES_FIGURE = "what-solves.png"
+
+
+def _solves(records: list[Record], figures: Path | None) -> dict[str, Any] | None:
+    """The index's "What solves what": the README's section (:mod:`smcbench.analysis`), as
+    text cells for the template to escape, and its figure if ``figures`` holds it."""
+    from .analysis import (GAP_COLUMNS, SWEEP_SOLVES_TEXT, SWEEP_TITLE, WHAT_SOLVES_MEASURE,
+                           gap_bounds, gap_table, sweep_gaps, sweep_grid, what_solves_what)
+    gaps, sweep = what_solves_what(records), sweep_gaps(records)
+    if not gaps and not sweep:
+        return None
+    columns = [{"title": f"{g.dataset} — {g.track} ({g.metric})", "dataset": g.dataset,
+                "href": f"datasets/{g.dataset}.html", "bounds": gap_bounds(g),
+                "rows": gap_table(g)} for g in gaps]
+    figure = SOLVES_FIGURE if figures is not None and (figures / SOLVES_FIGURE).is_file() \
+        else None
+    return {"text": WHAT_SOLVES_MEASURE, "head": GAP_COLUMNS, "columns": columns,
+            "sweep": sweep_grid(sweep) if sweep else None, "sweep_title": SWEEP_TITLE,
+            "sweep_text": SWEEP_SOLVES_TEXT, "figure": figure}
 
 
 def _method_pages(records: list[Record], sections: list[Section],
@@ -434,7 +460,8 @@ def site_files(records: Iterable[Record | dict], figures: Path | None = None,
 
     ranked = [s for s in sections if not WORLDS[s.world].recorded]
     summary, lacking, n_tables = summary_entries(ranked)
-    page("index.html", "index.html", title="smcbench leaderboard",
+    solves = _solves(recs, figures)
+    page("index.html", "index.html", title="smcbench leaderboard", solves=solves,
          headline=_headline_table(recs, verified, sections, certs) if recs else None,
          summary=[(MethodCell.of(e.row, ""), e) for e in summary],
          incomplete=[(MethodCell.of(next(iter(where.values())), ""), len(where), what)
@@ -449,7 +476,10 @@ def site_files(records: Iterable[Record | dict], figures: Path | None = None,
         page(m["path"], "method.html", title=f"{m['name']} — smcbench", method=m)
     for asset in ("site.css", "site.js"):
         files[f"static/{asset}"] = (ASSETS / asset).read_bytes()
-    for f in sorted({f for n in names for f in _figures(n, figures)}):
+    shown = {f for n in names for f in _figures(n, figures)}
+    if solves and solves["figure"]:
+        shown.add(solves["figure"])
+    for f in sorted(shown):
         files[f"figures/{f}"] = (figures / f).read_bytes()
     return dict(sorted(files.items()))
 

@@ -264,3 +264,42 @@ def test_site_command_writes_the_entry_page_and_names_a_bad_folder(tmp_path, cap
     code, _, err = run_main(capsys, "site", "--results", str(tmp_path / "nope"), "--out",
                             str(out))
     assert code == 1 and "no such results folder" in err
+
+
+def test_the_index_shows_what_solves_what_as_the_readme_does(committed):
+    """The index's "What solves what" prints the README section's cells: each challenge
+    column's table and the difficulty sweep's, and the figure when docs/ holds it."""
+    from smcbench.analysis import (gap_table, sweep_gaps, sweep_markdown, what_solves_what)
+    recs, files = committed
+    tables = _parse(files["index.html"]).rows
+    gaps = what_solves_what(recs)
+    assert gaps
+    for g in gaps:
+        got = tables[f"solves-{g.dataset}"][1:]
+        assert got == [[" ".join(c.split()) for c in row] for row in gap_table(g)], g.dataset
+    sweep = sweep_gaps(recs)
+    assert len(sweep) == 8
+    md = [[c.strip().strip("*").replace("\\", "") for c in line.strip("|").split(" | ")]
+          for line in sweep_markdown(sweep)[6:]]
+    assert tables["sweep-solves-table"][1:] == md
+    assert "figures/what-solves.png" in files
+    assert 'src="figures/what-solves.png"' in files["index.html"].decode()
+    assert "what-solves.png" not in site_files(recs)["index.html"].decode()   # no figures
+
+
+def test_a_row_that_fell_back_carries_the_mark_on_every_page(committed):
+    """‡ (the method ran the paper's pipeline there) on the site as in leaderboard.md."""
+    recs, files = committed
+    verified, sections, _ = board(recs)
+    tables = _parse(files["index.html"]).rows
+    marked = 0
+    for i, sec in enumerate(sections, 1):
+        md = [line.strip("|").split(" | ")[1] for line in
+              section_table(sec.name, sec.track, [], verified, sec)[0][2:]]
+        got = [row[1] for row in tables[f"table-{i}"][1:]]
+        assert [("‡" in m) for m in md] == [("‡" in g) for g in got], sec.heading
+        marked += sum("‡" in g for g in got)
+    assert marked > 10
+    objects = _parse(files["datasets/objects.html"]).rows
+    assert any("StickyHMM" in row[1] and "‡" in row[1] for t in objects.values() for row in t
+               if len(row) > 1)
