@@ -13,6 +13,8 @@ This runs one method on standard datasets once per kernel, each run exactly as
 ``smcbench evaluate`` runs it (confined child, one BLAS thread) except that the child's
 environment carries ``OPENBLAS_CORETYPE``, and prints the headline score and the bits gained
 per seed and kernel, beside the published record in ``--results`` where there is one.
+A reference row (``--method @bound-single-reading``) is computed by the evaluator in its own
+process, so there the whole ``smcbench evaluate`` runs with the kernel.
 "auto" leaves the choice to OpenBLAS.  A kernel the CPU cannot run makes OpenBLAS fall back on
 another: check the machine (``lscpu``) before reading a column.  Maintainers' tool; not part of
 the test suite; the records it makes go to a temporary folder.
@@ -21,6 +23,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -33,8 +37,32 @@ from smcbench.worlds import WORLDS
 ROOT = Path(__file__).resolve().parents[1]
 
 
+#: what a machine may preset for OpenBLAS (some do, where older builds fail on their CPU)
+BLAS_VARS = ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")
+
+
+def run_reference(method: str, dataset: str, seeds: list[int], track: str,
+                  kernel: str) -> dict[int, dict]:
+    """seed -> the record of a reference row (``@...``), which the evaluator computes in its
+    own process: a fresh ``smcbench evaluate`` whose environment carries ``kernel`` ("auto":
+    without any of :data:`BLAS_VARS`, even where the machine presets them)."""
+    env = {k: v for k, v in os.environ.items() if k not in BLAS_VARS}
+    if kernel != "auto":
+        env["OPENBLAS_CORETYPE"] = kernel
+    with tempfile.TemporaryDirectory() as tmp:
+        subprocess.run([sys.executable, "-m", "smcbench", "evaluate", "--method", method,
+                        "--dataset", dataset, "--seeds", ",".join(map(str, seeds)),
+                        f"--{track}", "--results", tmp, "--quiet"], env=env, check=True,
+                       stdout=subprocess.DEVNULL)
+        recs = [json.loads(p.read_text()) for p in Path(tmp).rglob("*.json")]
+    return {r["seed"]: r for r in recs}
+
+
 def run(method: str, dataset: str, seeds: list[int], track: str, kernel: str) -> dict[int, dict]:
-    """seed -> the record of one run with the child's OpenBLAS kernel set to ``kernel``."""
+    """seed -> the record of one run with the child's OpenBLAS kernel set to ``kernel`` (a
+    reference row: the evaluator's own kernel, :func:`run_reference`)."""
+    if method.startswith("@"):
+        return run_reference(method, dataset, seeds, track, kernel)
     original = sandbox._env
 
     def env(threads: int) -> dict[str, str]:
@@ -52,14 +80,17 @@ def run(method: str, dataset: str, seeds: list[int], track: str, kernel: str) ->
     return {r["seed"]: r for r in recs}
 
 
-def published(results: Path, dataset: str, label_code: str, track: str) -> dict[int, dict]:
-    """seed -> the public record under ``results`` made by the same method code."""
+def published(results: Path, dataset: str, label: str, label_code: str,
+              track: str) -> dict[int, dict]:
+    """seed -> the public record under ``results`` of the same method (label and code; the
+    reference rows share one code)."""
     out = {}
     for path in sorted((results / dataset).glob(f"*__{track}__s*.json")):
         if path.name.endswith("__private.json"):
             continue
         rec = json.loads(path.read_text())
-        if rec.get("status") == "ok" and rec["method"]["code_sha256"] == label_code:
+        if (rec.get("status") == "ok" and rec["method"]["code_sha256"] == label_code
+                and rec["method"]["label"] == label):
             out[rec["seed"]] = rec
     return out
 
@@ -83,7 +114,8 @@ def main(argv: list[str] | None = None) -> int:
     if first is None:
         print("no runs", file=sys.stderr)
         return 1
-    pub = published(args.results, args.dataset, first["method"]["code_sha256"], args.track)
+    pub = published(args.results, args.dataset, first["method"]["label"],
+                    first["method"]["code_sha256"], args.track)
 
     def cell(rec: dict | None) -> str:
         if rec is None or rec.get("status") != "ok":
