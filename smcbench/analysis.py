@@ -482,8 +482,10 @@ PAPER_BASELINES = ("spectral", "markov", "modularity")
 CEILINGS = ("@bound-single-reading", "@truth")
 #: the margin over the best paper baseline by which a method counts as solving a challenge
 WIN_MARGIN = 0.1
-#: the p-value (of margin > WIN_MARGIN) at or below which the sweep's table marks a cell ◆
+#: the p-value (of margin > WIN_MARGIN) at or below which the sweep's table marks a cell
 SWEEP_P = 0.05
+#: the sweep table's mark of a win (not the leaderboard's ◆, which marks a column's best group)
+WIN_MARK = " ▲"
 #: a ceiling less than this above the best baseline leaves no gap to close
 MIN_GAP = 1e-9
 
@@ -638,7 +640,7 @@ SWEEP_TITLE = "The difficulty sweep — known-k (ARI): gap closed per p_env / p_
 SWEEP_SOLVES_TEXT = (
     "The same measure on each dataset of the difficulty sweep (the relief wall as p_env / "
     "p_motor grows; the paper predicts that subgraphs can be found only below 1): the gap "
-    "closed, mean ± the half-width of its 95 % t interval over seeds; ◆ where the margin over "
+    "closed, mean ± the half-width of its 95 % t interval over seeds; ▲ where the margin over "
     f"the best paper baseline exceeds {WIN_MARGIN:g} at p ≤ {SWEEP_P:g} (the one-sided paired "
     "sign-flip test above); – where the method has no run of its own (fell back, or no "
     "records).")
@@ -678,7 +680,8 @@ class SweepGrid:
 
 
 def sweep_grid(gaps: list[ChallengeGap]) -> SweepGrid:
-    """:class:`SweepGrid` of :func:`sweep_gaps`' columns (◆ marks a win at p ≤ SWEEP_P)."""
+    """:class:`SweepGrid` of :func:`sweep_gaps`' columns (:data:`WIN_MARK`: a win at p ≤
+    :data:`SWEEP_P`)."""
     methods = {r.method for g in gaps for r in g.rows}
     # methods in order of their mean gap closed over the sweep's columns, best first
     mean = {m: float(np.mean([r.gap.mean for g in gaps for r in g.rows
@@ -688,7 +691,7 @@ def sweep_grid(gaps: list[ChallengeGap]) -> SweepGrid:
         cells = []
         for g in gaps:
             row = next((r for r in g.rows if r.method == m and r.gap is not None), None)
-            mark = " ◆" if row is not None and row.p_win <= SWEEP_P else ""
+            mark = WIN_MARK if row is not None and row.p_win <= SWEEP_P else ""
             cells.append("–" if row is None else interval_text(row.gap, 2) + mark)
         rows.append((m, cells))
 
@@ -776,7 +779,7 @@ __all__ = ["SWEEP_PREFIX", "subgraph_order", "pool_matrix", "rank_labels", "orde
            "first_scene_coverage", "known_fraction", "first_occurrences", "scene_presence",
            "recurrence_curve", "PAPER_BASELINES", "CEILINGS", "WIN_MARGIN", "GapRow",
            "ChallengeGap", "challenge_gap", "challenge_columns", "what_solves_what", "sweep_gaps",
-           "SWEEP_P", "SWEEP_SOLVES_TEXT", "sweep_markdown", "WHAT_SOLVES_MEASURE",
+           "SWEEP_P", "WIN_MARK", "SWEEP_SOLVES_TEXT", "sweep_markdown", "WHAT_SOLVES_MEASURE",
            "WHAT_SOLVES_TEXT", "GAP_COLUMNS", "SWEEP_TITLE", "interval_text", "gap_bounds",
            "gap_table", "SweepGrid", "sweep_grid",
            "WHAT_SOLVES_TITLE", "what_solves_markdown", "WHAT_SOLVES_START",

@@ -243,9 +243,9 @@ def test_the_sweep_table_marks_wins_and_missing_runs():
     assert rows["*best paper baseline*"] == "| *best paper baseline* | markov 0.250 | modularity 0.010 |"
     assert rows["*ceiling*"].count("@bound-single-reading") == 2
     win = rows["win.py:Win"].split(" | ")
-    assert win[1].endswith(" ◆") and not win[2].endswith("◆")   # a win at 0.1 only
+    assert win[1].endswith(analysis.WIN_MARK) and "▲" not in win[2]   # a win at 0.1 only
     assert rows["one.py:One"].endswith(" | – |")                    # no run at R = 1
-    assert "◆" not in rows["one.py:One"]
+    assert "▲" not in rows["one.py:One"] and "◆" not in "\n".join(lines)
     assert "e\\|v \\<b\\>" in rows                                 # escaped
     assert list(rows).index("win.py:Win") < list(rows).index("one.py:One")   # by mean gap
     assert "fb.py:Fb" not in rows and "other.py:Other" not in rows
