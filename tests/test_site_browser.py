@@ -204,3 +204,13 @@ def test_the_site_sorts_filters_and_links_in_a_real_browser(browser, site):
     assert len(_column(d, "method-runs", 0)) == len([
         1 for _, r in load_records(ROOT / "results") if r["method"]["name"] == "spectral"])
     _shot(d, "method")
+
+    d.get((site / "index.html").as_uri())                        # What solves what, and its figure
+    solves = d.find_element(By.ID, "what-solves")
+    img = solves.find_element(By.TAG_NAME, "img")
+    d.execute_script("arguments[0].scrollIntoView({block: 'center'})", img)
+    assert loaded(img), img.get_attribute("src")
+    sweep = _column(d, "sweep-solves-table", 0)
+    assert sweep[:2] == ["best paper baseline", "ceiling"] and "StickyHMM" in sweep
+    d.execute_script("arguments[0].scrollIntoView()", solves)
+    _shot(d, "what-solves")
