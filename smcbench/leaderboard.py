@@ -272,12 +272,17 @@ class Row:
             return f"*{base}* (reference)"
         return f"[{base}]({self.code})" if plain_code_path(self.code) else base
 
-    def title(self) -> str:
-        """:meth:`display` with what the row's records are: ✓ verified, or unsigned private."""
-        fallback = FALLBACK_MARK if self.fallback else ""
+    def entry(self) -> str:
+        """:meth:`display` with what the row's records are (✓ verified, or unsigned private):
+        the row's entry in the summary, where one method is one entry on every body, those it
+        falls back on (‡) included and counted."""
         if self.verified:
-            return self.display() + VERIFIED_MARK + fallback
-        return self.display() + (UNSIGNED_PRIVATE_MARK if self.private else "") + fallback
+            return self.display() + VERIFIED_MARK
+        return self.display() + (UNSIGNED_PRIVATE_MARK if self.private else "")
+
+    def title(self) -> str:
+        """:meth:`entry`, then ‡ where every run of the row fell back to another pipeline."""
+        return self.entry() + (FALLBACK_MARK if self.fallback else "")
 
     def sort_key(self, world: str):
         """Order of the reference rows (they are never ranked): by score."""
@@ -324,7 +329,9 @@ class Section:
     def __init__(self, name: str, track: str, recs: list[dict],
                  verified: Callable[[dict], bool] = _never):
         self.name, self.track = name, track
-        self.world = _world(name)
+        spec = resolve(name)
+        #: the dataset's world and role (``paper`` settings are left out of the summary)
+        self.world, self.role = spec.world, spec.role
         self.metric = _primary(self.world)
         rows = _rows(recs, verified)
         self.refs = sorted([r for r in rows if r.reference], key=lambda r: r.sort_key(self.world))
@@ -468,6 +475,15 @@ RECORDED_TEXT = ("Datasets imported from recorded robot logs (`smcbench import`)
                  "and AMI where the log maps a truth topic. They are not in the headline, the "
                  "certification or the summary.")
 SUMMARY_TITLE = "## Summary: mean rank over datasets and tracks"
+SUMMARY_TEXT = (
+    "Mean of the shared ranks over the tables (dataset and track) of the benchmark's datasets, "
+    "standard and challenge, and the number of those tables in which the entry is in the best "
+    "group (rank 1=). The paper's settings (role `paper`: reproductions of the paper's setups, "
+    "never certified) keep their tables above but are not ranked here. An entry is a method "
+    "(with its hyper-parameters; ✓ verified and public apart) on every body: the tables where "
+    "every run of it fell back on the paper's pipeline count in its rank with that pipeline's "
+    "number, and column ‡ says how many they are. Only entries ranked in every table are "
+    "listed here.")
 INCOMPLETE_TITLE = "## Incomplete entries (not ranked in the summary)"
 
 
@@ -530,9 +546,7 @@ def _board(records: list[dict], keys=None) -> tuple[str, list[str]]:
     summary, incomplete, warnings = summary_tables(sections)
     if summary:
         out += [SUMMARY_TITLE, ""] + summary + [
-            "", "Mean of the shared ranks over the tables (dataset and track; a column of the "
-            "comparison) a method is ranked in, and the number of tables in which it is in the "
-            "best group (rank 1=). Only entries ranked in every table are listed here.", ""]
+            "", SUMMARY_TEXT, ""]
     if incomplete:
         out += [INCOMPLETE_TITLE, ""] + incomplete + [""]
     return "\n".join(out), warnings
@@ -566,8 +580,11 @@ class SummaryEntry:
     mean_rank: float
     best: int
     tables: int
-    #: one of its rows (its label, parameters and marks, for other renderings)
+    #: one of its rows (its label, parameters and marks, for other renderings; one of its own
+    #: model where there is one)
     row: Row
+    #: the tables (of ``tables``) in which every run of it fell back (‡)
+    fallback: int = 0
 
 
 def summary_entries(sections: list[Section]
@@ -575,15 +592,18 @@ def summary_entries(sections: list[Section]
     """The entries ranked in every table (best first), the incomplete ones (title, its rows by
     table, what it lacks) and the number of tables.
 
-    An entry is a row title (method, hyper-parameters, verified or not).  It is incomplete when
-    a table with other methods has no row of it, or its row there lacks seeds; it is then
-    listed with what it lacks instead of being ranked beside the complete entries.
+    The tables are those of the benchmark's datasets (every role but ``paper``; all tables when
+    there are no others).  An entry is a row's :meth:`Row.entry` (method, hyper-parameters,
+    verified or not; a row that fell back is the same entry).  It is incomplete when a table
+    with other methods has no row of it, or its row there lacks seeds; it is then listed with
+    what it lacks instead of being ranked beside the complete entries.
     """
     tables = [s for s in sections if s.methods or s.unranked]
+    tables = [s for s in tables if s.role != "paper"] or tables
     rows: dict[str, dict[int, Row]] = defaultdict(dict)
     for i, sec in enumerate(tables):
         for row in sec.methods + sec.unranked:
-            rows[row.title()][i] = row
+            rows[row.entry()][i] = row
     complete, lacking = [], []
     for title, where in rows.items():
         short = [f"{tables[i].name} {tables[i].track}: {tables[i].incomplete[r]}"
@@ -592,8 +612,9 @@ def summary_entries(sections: list[Section]
         if not short and not missing:
             ranks = [tables[i].ranked[r].rank for i, r in where.items()]
             best = sum(tables[i].ranked[r].best_group for i, r in where.items())
-            complete.append(SummaryEntry(title, float(np.mean(ranks)), best, len(ranks),
-                                         next(iter(where.values()))))
+            own = min(where.values(), key=lambda r: r.fallback)
+            complete.append(SummaryEntry(title, float(np.mean(ranks)), best, len(ranks), own,
+                                         sum(r.fallback for r in where.values())))
             continue
         what = short + ([f"no record in {len(missing)} of {len(tables)} tables: "
                          f"{_list(missing)}"] if missing else [])
@@ -608,9 +629,9 @@ def summary_tables(sections: list[Section]) -> tuple[list[str], list[str], list[
     complete, lacking, n = summary_entries(sections)
     summary, incomplete, warnings = [], [], []
     if complete:
-        summary = ["| method | mean shared rank | columns best (of " f"{n}) | sections |",
-                   "|---|---|---|---|"]
-        summary += [f"| {e.title} | {e.mean_rank:.2f} | {e.best} | {e.tables} |"
+        summary = ["| method | mean shared rank | columns best (of " f"{n}) | sections | ‡ |",
+                   "|---|---|---|---|---|"]
+        summary += [f"| {e.title} | {e.mean_rank:.2f} | {e.best} | {e.tables} | {e.fallback} |"
                     for e in complete]
     if lacking:
         incomplete = ["| method | tables | missing |", "|---|---|---|"]

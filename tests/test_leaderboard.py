@@ -250,6 +250,62 @@ def test_a_cell_where_the_method_fell_back_to_another_pipeline_is_marked():
     assert "‡:" in text                                            # the legend says what it is
 
 
+def _summary(text: str) -> dict[str, list[str]]:
+    """Entry -> its cells in the summary table (markdown links and marks kept)."""
+    lines = text.split("\n")
+    i = lines.index("## Summary: mean rank over datasets and tracks")
+    rows = [[c.strip() for c in line.strip("|").split(" | ")]
+            for line in lines[i + 4:] if line.startswith("|")]
+    out = {}
+    for r in rows:
+        if r[0] == "method":                   # the next table (incomplete entries)
+            break
+        out[r[0]] = r
+    return out
+
+
+def _ran(dataset, label, seed, score, model=None):
+    r = synthetic_record(dataset, label, "known-k", seed, score)
+    r["method"].update(reference=False, code=f"submissions/{label}/{label}.py")
+    r["summary"] = {"model": model} if model else {}
+    return seal({k: v for k, v in r.items() if k != "digest"})
+
+
+def test_a_method_that_falls_back_on_one_body_is_one_summary_entry_its_fallbacks_counted():
+    """Falling back (‡) on one body does not split a method in two entries, both incomplete:
+    it is ranked on every table, and the summary says on how many it ran the paper's pipeline."""
+    fb = "paper pipeline (fallback)"
+    records = ([_ran("wall", "Mine", s, 0.9, "own") for s in range(10)]
+               + [_ran("objects", "Mine", s, 0.5, fb) for s in range(10)]
+               + [_ran(d, "Other", s, 0.6) for d in ("wall", "objects") for s in range(10)])
+    text = render(records)
+    summary = _summary(text)
+    assert set(summary) == {"[Mine](submissions/Mine/Mine.py)",
+                            "[Other](submissions/Other/Other.py)"}
+    mine = summary["[Mine](submissions/Mine/Mine.py)"]
+    assert mine[1:] == ["1.50", "1", "2", "1"]                     # rank 1 and 2; ‡ on 1 table
+    assert summary["[Other](submissions/Other/Other.py)"][1:] == ["1.50", "1", "2", "0"]
+    assert "## Incomplete entries" not in text
+
+
+def test_the_paper_settings_are_not_ranked_in_the_summary():
+    """The summary ranks over the benchmark's datasets: a method not run on a paper setting
+    (role ``paper``, never certified) is complete; one run only there is not ranked above it."""
+    assert resolve("wall-paper").role == "paper"
+    records = ([_ran("wall", "Bench", s, 0.9) for s in range(10)]
+               + [_ran("wall", "Paper", s, 0.5) for s in range(10)]
+               + [_ran("wall-paper", "Paper", s, 0.99) for s in range(10)])
+    text = render(records)
+    summary = _summary(text)
+    assert summary["[Bench](submissions/Bench/Bench.py)"][1:] == ["1.00", "1", "1", "0"]
+    assert summary["[Paper](submissions/Paper/Paper.py)"][1:] == ["2.00", "0", "1", "0"]
+    assert "## wall-paper — known-k" in text                   # its table is still shown
+    assert "## Incomplete entries" not in text
+    # with nothing but paper settings, the summary ranks those
+    only = render([_ran("wall-paper", "Paper", s, 0.5) for s in range(10)])
+    assert _summary(only)["[Paper](submissions/Paper/Paper.py)"][1:] == ["1.00", "1", "1", "0"]
+
+
 def test_the_sweep_table_marks_a_row_that_fell_back_on_every_run():
     """The difficulty sweep's rows carry ‡ as the other tables do: a method whose every sweep
     run says it ran the paper's pipeline is marked, one with a run of its own model is not."""

@@ -122,8 +122,8 @@ def test_a_method_better_on_ten_of_ten_seeds_by_a_clear_margin_is_significantly_
     assert head["strong"][1].endswith(" ◆") and not head["weak"][1].endswith("◆")
     assert head["strong"][1] == "0.834 ± 0.056 ◆"
     summary = section(text, SUMMARY)
-    assert summary["strong"][1:] == ["1.00", "1", "1"]
-    assert summary["weak"][1:] == ["2.00", "0", "1"]
+    assert summary["strong"][1:] == ["1.00", "1", "1", "0"]
+    assert summary["weak"][1:] == ["2.00", "0", "1", "0"]
 
 
 def test_a_tie_is_never_broken_by_name():

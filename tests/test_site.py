@@ -44,6 +44,7 @@ def test_cards_command_writes_one_card_per_standard_dataset(tmp_path, capsys):
 # -- the static site ---------------------------------------------------------------------------
 import html.parser
 import json
+import re
 
 import pytest
 
@@ -141,7 +142,8 @@ def test_the_site_summary_prints_the_leaderboards_mean_ranks_and_incomplete_entr
     want = [[c.strip() for c in line.strip("|").split(" | ")] for line in summary[2:]]
     assert want and len(got) == len(want)
     for g, w in zip(got, want):
-        assert g[1:] == w[1:] and w[0].startswith(f"[{g[0]}]")   # same order, ranks, counts
+        assert g[1:] == w[1:]                                      # same order, ranks, counts
+        assert re.sub(r"\[([^\]]*)\]\([^)]*\)", r"\1", w[0]) == g[0]  # the method, its marks
     got = tables["incomplete-table"][1:]
     assert len(got) == len(incomplete) - 2
     assert [g[1] for g in got] == [line.strip("|").split(" | ")[1] for line in incomplete[2:]]
