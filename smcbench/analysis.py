@@ -267,6 +267,7 @@ def sweep_table(records_dir: str | Path) -> dict[str, dict[float, list[float]]]:
     """
     from .leaderboard import fell_back
     rows = []
+    ratio: dict[str, float | None] = {}          # each name's spec looked up once, not per record
     for _, rec in iter_records(Path(records_dir)):
         if rec.get("status") != "ok" or rec.get("track") != "known-k":
             continue
@@ -274,7 +275,10 @@ def sweep_table(records_dir: str | Path) -> dict[str, dict[float, list[float]]]:
             continue
         if not rec["method"].get("reference") and fell_back(Record.from_dict(rec)):
             continue
-        r = standard_sweep_ratio(str(rec["dataset"].get("name", "")))
+        name = str(rec["dataset"].get("name", ""))
+        if name not in ratio:
+            ratio[name] = standard_sweep_ratio(name)
+        r = ratio[name]
         ari_ = (rec.get("metrics") or {}).get("ari")
         if r is None or ari_ is None:
             continue
@@ -613,8 +617,8 @@ def sweep_gaps(records: Iterable[Any]) -> list[ChallengeGap]:
     """:func:`challenge_gap` of each standard difficulty-sweep dataset (``wall-sweep-R``, a
     challenge) that has records, in its track (known-k), by ascending R."""
     recs = [r if isinstance(r, Record) else Record.from_dict(r) for r in records]
-    names = {r.dataset.name for r in recs
-             if r.track == "known-k" and standard_sweep_ratio(r.dataset.name) is not None}
+    names = {n for n in {r.dataset.name for r in recs if r.track == "known-k"}
+             if standard_sweep_ratio(n) is not None}
     return [challenge_gap(recs, n, "known-k") for n in sorted(names, key=sweep_ratio)]
 
 
