@@ -30,6 +30,7 @@ from . import graph, partition
 from .states import KMeansStates, PatchStates, encode_fields, field_codebook, field_contents, sensorimotor_features
 from .methods import resolve_class
 from .metrics import ari, map_accuracy
+from .leaderboard import SWEEP_PREFIX, standard_sweep_ratio, sweep_ratio
 from .records import Record, iter_records
 from .statistics import Interval, sign_flip_pvalue, t_interval
 
@@ -37,7 +38,6 @@ if TYPE_CHECKING:
     from . import Dataset, Observations
 
 #: dataset names of the difficulty sweep: ``wall-sweep-R`` with R = p_env / p_motor
-SWEEP_PREFIX = "wall-sweep-"
 
 
 # -- ordering and matching -----------------------------------------------------------------------
@@ -233,30 +233,6 @@ def retina_statistics(dataset: Dataset, seed: int = 0) -> RetinaStatistics:
 
 
 # -- the difficulty sweep -------------------------------------------------------------------------
-def sweep_ratio(name: str) -> float | None:
-    """R of a ``wall-sweep-R`` dataset name (positive and finite), else None."""
-    if not name.startswith(SWEEP_PREFIX):
-        return None
-    try:
-        r = float(name[len(SWEEP_PREFIX):])
-    except ValueError:
-        return None
-    return r if np.isfinite(r) and r > 0 else None
-
-
-def standard_sweep_ratio(name: str) -> float | None:
-    """R of a standard difficulty-sweep dataset (a ``wall-sweep-R`` spec of the package, role
-    challenge), else None: a folder merely named like one is not the benchmark's sweep."""
-    from .spec import SpecError, resolve
-    r = sweep_ratio(name)
-    if r is None:
-        return None
-    try:
-        return r if resolve(name).role == "challenge" else None
-    except SpecError:
-        return None
-
-
 def sweep_table(records_dir: str | Path) -> dict[str, dict[float, list[float]]]:
     """method label -> R -> ARIs of the ok known-k ``wall-sweep-R`` records under a folder.
 
@@ -267,7 +243,6 @@ def sweep_table(records_dir: str | Path) -> dict[str, dict[float, list[float]]]:
     """
     from .leaderboard import fell_back
     rows = []
-    ratio: dict[str, float | None] = {}          # each name's spec looked up once, not per record
     for _, rec in iter_records(Path(records_dir)):
         if rec.get("status") != "ok" or rec.get("track") != "known-k":
             continue
@@ -275,10 +250,7 @@ def sweep_table(records_dir: str | Path) -> dict[str, dict[float, list[float]]]:
             continue
         if not rec["method"].get("reference") and fell_back(Record.from_dict(rec)):
             continue
-        name = str(rec["dataset"].get("name", ""))
-        if name not in ratio:
-            ratio[name] = standard_sweep_ratio(name)
-        r = ratio[name]
+        r = standard_sweep_ratio(str(rec["dataset"].get("name", "")))
         ari_ = (rec.get("metrics") or {}).get("ari")
         if r is None or ari_ is None:
             continue

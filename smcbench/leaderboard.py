@@ -19,6 +19,7 @@ escaped (:func:`md_cell`): a record cannot add rows, links or HTML to the markdo
 """
 from __future__ import annotations
 
+import functools
 import json
 import re
 import unicodedata
@@ -33,7 +34,7 @@ from .certification import CERTIFICATION_TEXT, certificates, certification_lines
 from .evaluation.references import RENAMED
 from .files import atomic_write
 from .records import Record, RecordError, iter_records, validate
-from .spec import SpecError, dataset_names, resolve
+from .spec import SpecError, dataset_names, resolve, standard_names
 from .statistics import Interval, format_rank, rank_column, t_interval
 from .worlds import WORLDS
 
@@ -299,6 +300,36 @@ def _rows(recs: Iterable[dict], verified: Callable[[dict], bool] = _never) -> li
     return [Row(v, verified=k[3], key=k) for k, v in sorted(groups.items())]
 
 
+#: the difficulty sweep's datasets are named ``wall-sweep-R``, R = p_env / p_motor
+SWEEP_PREFIX = "wall-sweep-"
+
+
+def sweep_ratio(name: str) -> float | None:
+    """R of a ``wall-sweep-R`` dataset name (positive and finite), else None."""
+    if not name.startswith(SWEEP_PREFIX):
+        return None
+    try:
+        r = float(name[len(SWEEP_PREFIX):])
+    except ValueError:
+        return None
+    return r if np.isfinite(r) and r > 0 else None
+
+
+@functools.lru_cache(maxsize=None)
+def standard_sweep_ratio(name: str) -> float | None:
+    """R of a standard difficulty-sweep dataset (a ``wall-sweep-R`` spec shipped with smcbench,
+    role challenge), else None: a dataset merely named like one (a spec of one's own on
+    ``SMCBENCH_SPEC_PATH``) is not the benchmark's sweep.  Cached: the answer depends on the
+    package's own spec files alone (a standard name resolves to them before the search path)."""
+    r = sweep_ratio(name)
+    if r is None or name not in standard_names():
+        return None
+    try:
+        return r if resolve(name).role == "challenge" else None
+    except SpecError:
+        return None
+
+
 def _sections(records: list[dict]) -> dict[tuple[str, str], list[dict]]:
     out: dict[tuple[str, str], list[Record]] = defaultdict(list)
     for r in _typed(records):
@@ -307,9 +338,9 @@ def _sections(records: list[dict]) -> dict[tuple[str, str], list[dict]]:
 
 
 def _dataset_order(name: str):
-    m = re.fullmatch(r"wall-sweep-([0-9.]+)", name)
-    if m:
-        return (2, float(m.group(1)), name)
+    ratio = standard_sweep_ratio(name)
+    if ratio is not None:
+        return (2, ratio, name)
     order = {n: i for i, n in enumerate(HEADLINE)}
     return (0 if name in order else 1, order.get(name, 99), name)
 
@@ -332,6 +363,8 @@ class Section:
         spec = resolve(name)
         #: the dataset's world and role (``paper`` settings are left out of the summary)
         self.world, self.role = spec.world, spec.role
+        #: R of the benchmark's difficulty sweep (:func:`standard_sweep_ratio`), else None
+        self.sweep = standard_sweep_ratio(name)
         self.metric = _primary(self.world)
         rows = _rows(recs, verified)
         self.refs = sorted([r for r in rows if r.reference], key=lambda r: r.sort_key(self.world))
@@ -526,7 +559,7 @@ def _board(records: list[dict], keys=None) -> tuple[str, list[str]]:
         out += [CERTIFICATION_TITLE, "", CERTIFICATION_TEXT, ""] + certification_lines(
             certs, md_cell) + [""]
     for sec in sections:
-        if not sec.name.startswith("wall-sweep-"):
+        if sec.sweep is None:
             out += [f"## {sec.heading}", ""] + section_table(
                 sec.name, sec.track, [], verified, sec)[0] + [""]
     sweep = sweep_table(records, verified)
@@ -535,7 +568,7 @@ def _board(records: list[dict], keys=None) -> tuple[str, list[str]]:
                 "The paper predicts that subgraphs can be found only while the environment changes "
                 "less often than the motors (p_env / p_motor < 1).", ""] + sweep + [""]
         for sec in sections:
-            if sec.name.startswith("wall-sweep-"):
+            if sec.sweep is not None:
                 out += [f"### {sec.heading}", ""] + section_table(
                     sec.name, sec.track, [], verified, sec)[0] + [""]
     if recorded:
@@ -768,9 +801,8 @@ def sweep_table(records: list[dict], verified: Callable[[dict], bool] = _never) 
     own: dict[tuple[str, bool], bool] = defaultdict(bool)
     ratios = set()
     for r in _typed(records):
-        m = re.fullmatch(r"wall-sweep-([0-9.]+)", r.dataset.name)
-        if m and r.track == "known-k" and r.ok:
-            ratio = float(m.group(1))
+        ratio = standard_sweep_ratio(r.dataset.name)
+        if ratio is not None and r.track == "known-k" and r.ok:
             ratios.add(ratio)
             pts[(r.method.label, verified(r))][ratio].append(r.metric("ari"))
             own[(r.method.label, verified(r))] |= not fell_back(r)

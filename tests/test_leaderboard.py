@@ -306,6 +306,30 @@ def test_the_paper_settings_are_not_ranked_in_the_summary():
     assert _summary(only)["[Paper](submissions/Paper/Paper.py)"][1:] == ["1.00", "1", "1", "0"]
 
 
+def test_a_dataset_of_ones_own_named_like_the_sweep_is_not_the_benchmarks_sweep(tmp_path,
+                                                                                monkeypatch):
+    """Only the sweep's specs shipped with smcbench make the sweep's table and its place in the
+    order; a spec of one's own on the search path named ``wall-sweep-0.2`` is an ordinary
+    table, even with role challenge."""
+    from smcbench.leaderboard import standard_sweep_ratio, sweep_table
+    from smcbench.spec import SPEC_PATH_ENV, spec_dir
+    raw = json.loads((spec_dir() / "wall-sweep-0.1.json").read_text())
+    raw.update(name="wall-sweep-0.2", content_sha256={})
+    (tmp_path / "wall-sweep-0.2.json").write_text(json.dumps(raw))
+    monkeypatch.setenv(SPEC_PATH_ENV, str(tmp_path))
+    assert resolve("wall-sweep-0.2").role == "challenge"
+    assert standard_sweep_ratio("wall-sweep-0.2") is None
+    assert standard_sweep_ratio("wall-sweep-0.1") == 0.1
+    records = [_ran(d, "Mine", s, 0.4) for d in ("wall-sweep-0.1", "wall-sweep-0.2")
+               for s in range(3)]
+    head = sweep_table(records)[0]
+    assert "0.1" in head and "0.2" not in head
+    text = render(records)
+    assert "## wall-sweep-0.2 — known-k" in text                # an ordinary table
+    assert "### wall-sweep-0.1 — known-k" in text               # under the sweep's heading
+    assert text.index("## wall-sweep-0.2") < text.index("## Difficulty sweep")
+
+
 def test_the_sweep_table_marks_a_row_that_fell_back_on_every_run():
     """The difficulty sweep's rows carry ‡ as the other tables do: a method whose every sweep
     run says it ran the paper's pipeline is marked, one with a run of its own model is not."""
