@@ -37,8 +37,6 @@ from .statistics import Interval, sign_flip_pvalue, t_interval
 if TYPE_CHECKING:
     from . import Dataset, Observations
 
-#: dataset names of the difficulty sweep: ``wall-sweep-R`` with R = p_env / p_motor
-
 
 # -- ordering and matching -----------------------------------------------------------------------
 def subgraph_order(T: sp.csr_matrix, part: np.ndarray, dense: np.ndarray | None) -> np.ndarray:
