@@ -662,7 +662,7 @@ def summary_tables(sections: list[Section]) -> tuple[list[str], list[str], list[
     complete, lacking, n = summary_entries(sections)
     summary, incomplete, warnings = [], [], []
     if complete:
-        summary = ["| method | mean shared rank | columns best (of " f"{n}) | sections | ‡ |",
+        summary = ["| method | mean shared rank | tables best (of " f"{n}) | tables | ‡ |",
                    "|---|---|---|---|---|"]
         summary += [f"| {e.title} | {e.mean_rank:.2f} | {e.best} | {e.tables} | {e.fallback} |"
                     for e in complete]

@@ -133,8 +133,20 @@ def test_every_table_of_the_site_prints_the_leaderboards_ranks_p_values_and_inte
     assert {"1=", "ref"} <= ranks                                  # shared ranks, references
 
 
-def test_the_site_summary_prints_the_leaderboards_mean_ranks_and_incomplete_entries(committed):
-    recs, files = committed
+@pytest.fixture(scope="module")
+def one_table_short():
+    """The committed wall and objects records without the CSCG's on wall unknown-k: the CSCG is
+    an incomplete entry (the committed records have none)."""
+    recs = [r for r in _records("wall", "objects")
+            if not (r["dataset"]["name"] == "wall" and r["track"] == "unknown-k"
+                    and r["method"]["label"] == "CSCG")]
+    return recs, site_files(recs)
+
+
+@pytest.mark.parametrize("which", ["committed", "one_table_short"])
+def test_the_site_summary_prints_the_leaderboards_mean_ranks_and_incomplete_entries(which,
+                                                                                   request):
+    recs, files = request.getfixturevalue(which)
     _, sections, _ = board(recs)
     summary, incomplete, _ = summary_tables(sections)
     tables = _parse(files["index.html"]).rows
@@ -144,6 +156,11 @@ def test_the_site_summary_prints_the_leaderboards_mean_ranks_and_incomplete_entr
     for g, w in zip(got, want):
         assert g[1:] == w[1:]                                      # same order, ranks, counts
         assert re.sub(r"\[([^\]]*)\]\([^)]*\)", r"\1", w[0]) == g[0]  # the method, its marks
+    if which == "one_table_short":
+        assert incomplete and all("CSCG" in line for line in incomplete[2:])
+    if not incomplete:                         # every entry is ranked in every table
+        assert "incomplete-table" not in tables
+        return
     got = tables["incomplete-table"][1:]
     assert len(got) == len(incomplete) - 2
     assert [g[1] for g in got] == [line.strip("|").split(" | ")[1] for line in incomplete[2:]]

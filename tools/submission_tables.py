@@ -8,7 +8,9 @@ from the records under ``--results`` (checked as ``smcbench leaderboard`` checks
 headline dataset and track (then each other challenge dataset's: the difficulty sweep),
 the headline score over the public seeds and over the verified
 private seeds, the bits gained, the fit time (elapsed and CPU) and the peak memory, each the
-mean ± the half-width of its 95 % t interval over seeds.  ``--check`` writes nothing and fails
+mean ± the half-width of its 95 % t interval over seeds; fit time and peak memory also over
+the verified runs (their method computes everything, the public runs may read the paper's
+discretisation from the evaluator's precomputed store).  ``--check`` writes nothing and fails
 when a README's block is not what the records give (the test suite runs it).
 """
 from __future__ import annotations
@@ -34,7 +36,7 @@ START, END = "<!-- records:start -->", "<!-- records:end -->"
 def datasets() -> list[str]:
     """The headline's datasets, then the other challenge datasets (the difficulty sweep) in
     the order of their names' ratio, else their names."""
-    from smcbench.analysis import sweep_ratio
+    from smcbench.leaderboard import sweep_ratio
     rest = [n for n in standard_names() if n not in HEADLINE and resolve(n).role == "challenge"]
     return list(HEADLINE) + sorted(rest, key=lambda n: (sweep_ratio(n) or 0.0, n))
 
@@ -49,7 +51,8 @@ def table(records: list[Record], verified) -> list[str]:
         elif r.ok and verified(r.to_dict()):
             by[(r.dataset.name, r.track)]["verified"].append(r)
     lines = ["| dataset | track | headline | public seeds | ✓ verified (private seeds) | "
-             "bits gained | fit s | fit CPU s | peak MiB |", "|---|---|---|---|---|---|---|---|---|"]
+             "bits gained | fit s | fit CPU s | peak MiB | ✓ fit s | ✓ peak MiB |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name in datasets():
         tracks = sorted(TRACKS, key=lambda t: t != HEADLINE_TRACK.get(name, "known-k"))
         for track in tracks:
@@ -66,7 +69,10 @@ def table(records: list[Record], verified) -> list[str]:
                 + f" | {_cell([r.metric('bits_gained') for r in pub], signed=True)} | "
                 f"{_cell([r.timing.get('fit_s') for r in pub], 1)} | "
                 f"{_cell([r.timing.get('fit_cpu_s') for r in pub], 1)} | "
-                f"{_cell([r.timing.get('peak_memory_mb') for r in pub], 0)} |")
+                f"{_cell([r.timing.get('peak_memory_mb') for r in pub], 0)} | "
+                + (f"{_cell([r.timing.get('fit_s') for r in ver], 1)} | "
+                   f"{_cell([r.timing.get('peak_memory_mb') for r in ver], 0)} |"
+                   if ver else "– | – |"))
     return lines
 
 
@@ -76,7 +82,11 @@ def block(folder: str, records: list[Record], verified) -> str:
     note = ("Rendered by `python tools/submission_tables.py` from the records in `results/`; do "
             "not edit by hand. Mean ± the half-width of the 95 % t interval over seeds; public "
             "seeds 0–9 (the leaderboard's), verified: `--private-seed` runs signed by a "
-            "maintainer; fit times and memory of the public runs on a 2-core machine. ‡: the "
+            "maintainer; fit times and memory on a 2-core machine. A public run that discretises "
+            "with smcbench's own k-means states or field codebook (the paper's discretisation) "
+            "reads it from the evaluator's precomputed store, computed once per public instance "
+            "(its fit time leaves that out); a verified run's instance is drawn afresh and its "
+            "method computes everything: ✓ fit s and ✓ peak MiB are the whole cost. ‡: the "
             "model does not describe this body and the paper's pipeline ran instead.")
     if len(lines) == 2:
         return note + "\n\nNo records yet.\n"
