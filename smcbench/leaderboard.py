@@ -481,7 +481,12 @@ HEADER = (
     "`smcbench/keys/maintainers.json`; private-seed records without such a signature are shown "
     "as (private seed, unsigned). ‡: every run of the row says (its `summary_[\"model\"]` "
     "ends in `(fallback)`) that the method's own model does not describe this body and that it "
-    "ran another pipeline there, the paper's: the number is that pipeline's, not the method's.")
+    "ran another pipeline there, the paper's: the number is that pipeline's, not the method's. "
+    "fit (s) and peak MiB: the method's fit in its sandbox; a public run whose method "
+    "discretises with smcbench's k-means states or field codebook reads them from the "
+    "evaluator's precomputed store (computed once per public instance, outside the fit), a "
+    "verified run's instance is drawn afresh and its method computes them: its fit time is "
+    "the whole cost.")
 
 STATS_TEXT = (
     "How to read the numbers: every value is the mean over seeds ± the half-width of its 95 % "
