@@ -518,10 +518,10 @@ SUMMARY_TEXT = (
     "standard and challenge, and the number of those tables in which the entry is in the best "
     "group (rank 1=). The paper's settings (role `paper`: reproductions of the paper's setups, "
     "never certified) keep their tables above but are not ranked here. An entry is a method "
-    "(with its hyper-parameters; ✓ verified and public apart) on every body: the tables where "
-    "every run of it fell back on the paper's pipeline count in its rank with that pipeline's "
-    "number, and column ‡ says how many they are. Only entries ranked in every table are "
-    "listed here.")
+    "(with its hyper-parameters; its verified and public rows are two entries) on every body: "
+    "the tables where every run of it fell back on the paper's pipeline count in its rank with "
+    "that pipeline's number, and column ‡ says how many they are. Only entries ranked in every "
+    "table are listed here.")
 INCOMPLETE_TITLE = "## Incomplete entries (not ranked in the summary)"
 
 
