@@ -176,8 +176,9 @@ def _f(v, digits=DIGITS, signed=False):
     return f"{v:+.{digits}f}" if signed else f"{v:.{digits}f}"
 
 
-def _iv(vals, digits=DIGITS, signed=False) -> str:
-    """Mean ± half-width of the 95 % t interval over seeds; one value: the mean alone."""
+def interval_cell(vals: Iterable[float | None], digits: int = DIGITS, signed: bool = False) -> str:
+    """Mean ± half-width of the 95 % t interval over seeds, as every table prints it; one
+    value: the mean alone; none: –."""
     iv = t_interval(vals)
     if iv is None:
         return "–"
@@ -421,7 +422,7 @@ def _metric_cell(row: Row, key: str) -> str:
     if key.startswith("min:"):
         vals = [v for v in row.metric(key[4:]) if v is not None]
         return _f(min(vals) if vals else None)
-    return _iv(row.metric(key))
+    return interval_cell(row.metric(key))
 
 
 def section_head(world_name: str) -> list[str]:
@@ -444,11 +445,12 @@ def section_cells(sec: Section) -> list[tuple[Row, list[str]]]:
         mem = [r.timing.get("peak_memory_mb") for r in row.ok]
         versions = ", ".join(sorted({r.versions["smcbench"] for r in row.recs}))
         date = max(r.date for r in row.recs)
-        common = [_iv(row.metric("nll_nats")), _iv(row.metric("bits_gained"), signed=True),
-                  _iv(fit, 1), _iv(mem, 0), row.seeds(), versions, date]
+        common = [interval_cell(row.metric("nll_nats")),
+                  interval_cell(row.metric("bits_gained"), signed=True),
+                  interval_cell(fit, 1), interval_cell(mem, 0), row.seeds(), versions, date]
         head_vals = ([] if row.reference and row.label in PREDICTION_ONLY
                      else [v for v in row.metric(world.headline) if v is not None])
-        out.append((row, [sec.rank_cell(row), "", _iv(head_vals), sec.p_cell(row)]
+        out.append((row, [sec.rank_cell(row), "", interval_cell(head_vals), sec.p_cell(row)]
                     + [_metric_cell(row, key) for _, key in world.table_metrics] + common))
     return out
 
@@ -767,7 +769,7 @@ def headline_grid(records: list[dict], verified: Callable[[dict], bool] = _never
             mark_ = (BEST_MARK if sec.best_group(row) else
                      UNRANKED_MARK if not row.reference and row not in sec.ranked else "")
             mark_ += FALLBACK_MARK if row.fallback else ""
-            cells.append(HeadlineCell(row, t_interval(vals), _iv(vals), mark_))
+            cells.append(HeadlineCell(row, t_interval(vals), interval_cell(vals), mark_))
         out.append(HeadlineEntry(r, params, twice and r.private and not r.verified, tuple(cells)))
     marks = tuple(mark(certs.get(n)) for n in names) if certs else ()
     return HeadlineGrid(tuple(names), tuple(cols), tuple(out), marks)
@@ -819,7 +821,8 @@ def sweep_table(records: list[dict], verified: Callable[[dict], bool] = _never) 
         # ‡: every run of the row ran the paper's pipeline instead of the method's own model
         label = (md_cell(key[0]) + (" ✓" if key[1] else "")
                  + ("" if own[key] else FALLBACK_MARK))
-        lines.append(f"| {label} | " + " | ".join(_iv(pts[key].get(c, [])) for c in cols) + " |")
+        lines.append(f"| {label} | "
+                     + " | ".join(interval_cell(pts[key].get(c, [])) for c in cols) + " |")
     return lines
 
 

@@ -24,7 +24,7 @@ from smcbench.evaluate import TRACKS
 from smcbench.files import atomic_write
 from smcbench.leaderboard import (FALLBACK_MARK, HEADLINE, HEADLINE_TRACK, fell_back,
                                   load_records, verifier)
-from smcbench.leaderboard import _iv as _cell   # the leaderboard's own mean ± 95 % t cell
+from smcbench.leaderboard import interval_cell as _cell   # the leaderboard's own cell
 from smcbench.records import Record
 from smcbench.spec import resolve, standard_names
 from smcbench.worlds import WORLDS
