@@ -522,8 +522,10 @@ SUMMARY_TEXT = (
     "never certified) keep their tables above but are not ranked here. An entry is a method "
     "(with its hyper-parameters; its verified and public rows are two entries) on every body: "
     "the tables where every run of it fell back on the paper's pipeline count in its rank with "
-    "that pipeline's number, and column ‡ says how many they are. Only entries ranked in every "
-    "table are listed here.")
+    "that pipeline's number, and column ‡ says how many they are. Where there are both, the "
+    "mean is also given apart over the tables outside the difficulty sweep and over the "
+    "sweep's, so that neither group hides the other. Only entries ranked in every table are "
+    "listed here.")
 INCOMPLETE_TITLE = "## Incomplete entries (not ranked in the summary)"
 
 
@@ -625,6 +627,13 @@ class SummaryEntry:
     row: Row
     #: the tables (of ``tables``) in which every run of it fell back (‡)
     fallback: int = 0
+    #: its mean shared rank on the tables of the difficulty sweep and on the others, when the
+    #: summary has both (:data:`SUMMARY_PARTS`), else None
+    parts: tuple[float, float] | None = None
+
+
+#: the summary's two parts, when it has both: the tables outside the difficulty sweep, the sweep's
+SUMMARY_PARTS = ("mean rank without the sweep", "mean rank on the sweep")
 
 
 def summary_entries(sections: list[Section]
@@ -644,6 +653,8 @@ def summary_entries(sections: list[Section]
     for i, sec in enumerate(tables):
         for row in sec.methods + sec.unranked:
             rows[row.entry()][i] = row
+    in_sweep = [t.sweep is not None for t in tables]
+    split = any(in_sweep) and not all(in_sweep)
     complete, lacking = [], []
     for title, where in rows.items():
         short = [f"{tables[i].name} {tables[i].track}: {tables[i].incomplete[r]}"
@@ -653,8 +664,12 @@ def summary_entries(sections: list[Section]
             ranks = [tables[i].ranked[r].rank for i, r in where.items()]
             best = sum(tables[i].ranked[r].best_group for i, r in where.items())
             own = min(where.values(), key=lambda r: r.fallback)
+            parts = None
+            if split:
+                parts = tuple(float(np.mean([tables[i].ranked[r].rank for i, r in where.items()
+                                             if in_sweep[i] == sweep])) for sweep in (False, True))
             complete.append(SummaryEntry(title, float(np.mean(ranks)), best, len(ranks), own,
-                                         sum(r.fallback for r in where.values())))
+                                         sum(r.fallback for r in where.values()), parts))
             continue
         what = short + ([f"no record in {len(missing)} of {len(tables)} tables: "
                          f"{_list(missing)}"] if missing else [])
@@ -669,10 +684,14 @@ def summary_tables(sections: list[Section]) -> tuple[list[str], list[str], list[
     complete, lacking, n = summary_entries(sections)
     summary, incomplete, warnings = [], [], []
     if complete:
-        summary = ["| method | mean shared rank | tables best (of " f"{n}) | tables | ‡ |",
-                   "|---|---|---|---|---|"]
-        summary += [f"| {e.title} | {e.mean_rank:.2f} | {e.best} | {e.tables} | {e.fallback} |"
-                    for e in complete]
+        split = complete[0].parts is not None
+        summary = ["| method | mean shared rank | " + ("".join(f"{p} | " for p in SUMMARY_PARTS)
+                                                      if split else "")
+                   + f"tables best (of {n}) | tables | ‡ |",
+                   "|---|---|" + ("---|---|" if split else "") + "---|---|---|"]
+        summary += [f"| {e.title} | {e.mean_rank:.2f} | "
+                    + ("".join(f"{v:.2f} | " for v in e.parts) if split else "")
+                    + f"{e.best} | {e.tables} | {e.fallback} |" for e in complete]
     if lacking:
         incomplete = ["| method | tables | missing |", "|---|---|---|"]
         for title, where, what in lacking:

@@ -37,9 +37,10 @@ from .describe import known_k
 from .files import atomic_write
 from .evaluation.references import REFERENCES
 from .leaderboard import (BASELINE_ORDER, BEST_MARK, DIGITS, FALLBACK_MARK, HEADLINE,
-                          HEADLINE_TRACK, PREDICTION_ONLY, STATS_TEXT, UNSIGNED_PRIVATE_MARK, VERIFIED_MARK,
-                          SUMMARY_TEXT, LeaderboardError, Row, Section, board, headline_grid,
-                          md_cell, section_cells, section_head, summary_entries)
+                          HEADLINE_TRACK, PREDICTION_ONLY, STATS_TEXT, SUMMARY_PARTS, SUMMARY_TEXT,
+                          UNSIGNED_PRIVATE_MARK, VERIFIED_MARK, LeaderboardError, Row, Section,
+                          board, headline_grid, md_cell, section_cells, section_head,
+                          summary_entries)
 from .records import Record, slug
 from .spec import DatasetSpec, resolve, standard_names
 from .statistics import t_interval
@@ -466,7 +467,7 @@ def site_files(records: Iterable[Record | dict], figures: Path | None = None,
          summary=[(MethodCell.of(e.row, "", fallback_mark=False), e) for e in summary],
          incomplete=[(MethodCell.of(next(iter(where.values())), "", fallback_mark=False),
                       len(where), what) for _, where, what in lacking],
-         summary_text=SUMMARY_TEXT,
+         summary_text=SUMMARY_TEXT, summary_parts=SUMMARY_PARTS,
          n_tables=n_tables,
          certs=certs, certification_text=CERTIFICATION_TEXT, stats=STATS_TEXT,
          tables=[_section_table(s, cells, "", True) for s in sections], tracks=TRACKS)

@@ -306,6 +306,29 @@ def test_the_paper_settings_are_not_ranked_in_the_summary():
     assert _summary(only)["[Paper](submissions/Paper/Paper.py)"][1:] == ["1.00", "1", "1", "0"]
 
 
+def test_the_summary_gives_the_mean_rank_apart_on_the_sweep_and_off_it():
+    """With sweep and other tables, the summary also gives each entry's mean rank over each
+    group: a method best off the sweep and last on it is not hidden by the overall mean."""
+    records = ([_ran(d, "Walls", s, 0.9 if d == "wall" else 0.1)
+                for d in ("wall", "wall-sweep-0.1", "wall-sweep-1") for s in range(10)]
+               + [_ran(d, "Sweeps", s, 0.5) for d in ("wall", "wall-sweep-0.1", "wall-sweep-1")
+                  for s in range(10)])
+    text = render(records)
+    lines = text.split("\n")
+    head = lines[lines.index("## Summary: mean rank over datasets and tracks") + 2]
+    assert "mean rank without the sweep | mean rank on the sweep" in head
+    summary = _summary(text)
+    walls = summary["[Walls](submissions/Walls/Walls.py)"]
+    sweeps = summary["[Sweeps](submissions/Sweeps/Sweeps.py)"]
+    assert walls[1:4] == ["1.67", "1.00", "2.00"]         # mean over 3; wall; the two sweep tables
+    assert sweeps[1:4] == ["1.33", "2.00", "1.00"]
+    # without the sweep there is one group and no split columns
+    plain = render([r for r in records if r["dataset"]["name"] == "wall"])
+    lines = plain.split("\n")
+    assert "without the sweep" not in lines[lines.index(
+        "## Summary: mean rank over datasets and tracks") + 2]
+
+
 def test_a_dataset_of_ones_own_named_like_the_sweep_is_not_the_benchmarks_sweep(tmp_path,
                                                                                 monkeypatch):
     """Only the sweep's specs shipped with smcbench make the sweep's table and its place in the
